@@ -1,0 +1,57 @@
+"""The ``mazebot`` command: one console script, one subcommand per module of :mod:`mazebot.commands`.
+
+Each module in ``mazebot/commands/`` defines ``register(subparsers)``, adding its subcommand(s) with a
+``func(args) -> int`` default. Errors a user can cause (:class:`~mazebot.errors.InputError`) are printed as
+one line on stderr with exit code 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import InputError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import commands
+
+    parser = argparse.ArgumentParser(
+        prog="mazebot",
+        description="Autonomy stack for a small differential-drive LIDAR robot (MBot-compatible).",
+    )
+    parser.add_argument("--version", action="version", version=f"mazebot {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"{commands.__name__}.{info.name}")
+        mod.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        rc = args.func(args)
+    except InputError as e:
+        print(f"mazebot: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("mazebot: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
