@@ -56,6 +56,8 @@ class _Timer:
     callback: Callable[[float], None] = field(compare=False)
     name: str = field(compare=False, default="")
     active: bool = field(compare=False, default=True)
+    start_s: float = field(compare=False, default=0.0)
+    k: int = field(compare=False, default=0)
 
 
 class Scheduler:
@@ -75,7 +77,7 @@ class Scheduler:
         if not period_s > 0:
             raise ValueError(f"timer period must be positive, got {period_s}")
         start = self.clock.now_s() if phase_s is None else phase_s
-        t = _Timer(start, next(self._seq), period_s, callback, name)
+        t = _Timer(start, next(self._seq), period_s, callback, name, start_s=start)
         heapq.heappush(self._heap, t)
         return t
 
@@ -101,7 +103,8 @@ class Scheduler:
                 after_each()
             if t.active:
                 # Keep the grid exact: due times are start + k * period, never drifting by float sums.
-                t.due_s = t.due_s + t.period_s
+                t.k += 1
+                t.due_s = t.start_s + t.k * t.period_s
                 t.seq = next(self._seq)
                 heapq.heappush(self._heap, t)
         return fired

@@ -1,0 +1,97 @@
+"""Trajectory metrics: SE(2)-aligned absolute trajectory error (ATE) and relative pose error.
+
+ATE follows evo's ``evo_ape`` with ``--align`` (Umeyama 1991 least-squares rigid alignment, no scale) on
+the positions: the estimate is rotated and translated onto the reference, then the RMS of the position
+differences is reported. Poses are associated by timestamp: the reference is interpolated at each
+estimate's time (within the reference's time span only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .geometry import interpolate_poses, relative, wrap_angle
+
+
+@dataclass(frozen=True, slots=True)
+class AteResult:
+    rmse_m: float
+    mean_m: float
+    median_m: float
+    max_m: float
+    n: int
+    rotation_rad: float  # of the alignment
+    translation_m: tuple[float, float]
+
+
+def umeyama_se2(src: NDArray[np.float64], dst: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Rotation R (2, 2) and translation t (2,) minimising ``sum |R src_i + t - dst_i|²`` (Umeyama 1991)."""
+    mu_s = src.mean(axis=0)
+    mu_d = dst.mean(axis=0)
+    cov = (dst - mu_d).T @ (src - mu_s) / len(src)
+    u, _, vt = np.linalg.svd(cov)
+    s = np.eye(2)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        s[1, 1] = -1.0
+    r = u @ s @ vt
+    return r, mu_d - r @ mu_s
+
+
+def associate(t_est: ArrayLike, est: ArrayLike, t_ref: ArrayLike, ref: ArrayLike,
+              max_gap_s: float = 0.1) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Pairs (estimate, reference) of poses (M, 3): reference interpolated at estimate times in its span.
+
+    Estimates farther than ``max_gap_s`` from any reference sample are dropped.
+    """
+    te = np.asarray(t_est, dtype=np.float64)
+    tr = np.asarray(t_ref, dtype=np.float64)
+    e = np.asarray(est, dtype=np.float64).reshape(-1, 3)
+    r = np.asarray(ref, dtype=np.float64).reshape(-1, 3)
+    if len(tr) == 0 or len(te) == 0:
+        return np.empty((0, 3)), np.empty((0, 3))
+    order = np.argsort(tr, kind="stable")
+    tr, r = tr[order], r[order]
+    inside = (te >= tr[0]) & (te <= tr[-1])
+    idx = np.clip(np.searchsorted(tr, te), 1, len(tr) - 1)
+    gap = np.minimum(np.abs(te - tr[idx - 1]), np.abs(tr[idx] - te)) if len(tr) > 1 else np.abs(te - tr[0])
+    keep = inside & (gap <= max_gap_s)
+    if len(tr) == 1:
+        return e[keep], np.repeat(r, int(keep.sum()), axis=0)
+    return e[keep], interpolate_poses(te[keep], tr, r)
+
+
+def ate(t_est: ArrayLike, est: ArrayLike, t_ref: ArrayLike, ref: ArrayLike, *, align: bool = True,
+        max_gap_s: float = 0.1) -> AteResult:
+    """Absolute trajectory error of ``est`` against ``ref`` (positions, metres), SE(2)-aligned by default."""
+    e, r = associate(t_est, est, t_ref, ref, max_gap_s)
+    if len(e) == 0:
+        raise ValueError("no estimate lies within the reference's time span")
+    pe, pr = e[:, :2], r[:, :2]
+    if align and len(e) >= 2:
+        rot, t = umeyama_se2(pe, pr)
+    else:
+        rot, t = np.eye(2), np.zeros(2)
+    d = np.linalg.norm(pe @ rot.T + t - pr, axis=1)
+    return AteResult(
+        rmse_m=float(np.sqrt(np.mean(d**2))), mean_m=float(d.mean()), median_m=float(np.median(d)),
+        max_m=float(d.max()), n=len(d), rotation_rad=float(np.arctan2(rot[1, 0], rot[0, 0])),
+        translation_m=(float(t[0]), float(t[1])),
+    )
+
+
+def relative_errors(est: ArrayLike, ref: ArrayLike, pairs: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Translational (m) and rotational (rad, absolute) errors of relations ``pairs`` (K, 2) of indices.
+
+    The metric of Kümmerle et al. 2009: for each relation (i, j), compare ``est_i⁻¹ est_j`` with
+    ``ref_i⁻¹ ref_j``.
+    """
+    e = np.asarray(est, dtype=np.float64)
+    r = np.asarray(ref, dtype=np.float64)
+    p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    de = relative(e[p[:, 0]], e[p[:, 1]])
+    dr = relative(r[p[:, 0]], r[p[:, 1]])
+    err = relative(dr, de)
+    return np.hypot(err[:, 0], err[:, 1]), np.abs(wrap_angle(err[:, 2]))
