@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # Core modules that mypy checks (the pure core: no LCM, no web, no plotting).
-MYPY_CORE := src/mazebot/geometry.py src/mazebot/grid.py src/mazebot/errors.py src/mazebot/sim \
+MYPY_CORE := src/mazebot/geometry.py src/mazebot/grid.py src/mazebot/errors.py src/mazebot/robot.py \
+	src/mazebot/metrics.py src/mazebot/clock.py src/mazebot/io src/mazebot/sim \
 	src/mazebot/odometry src/mazebot/control src/mazebot/slam src/mazebot/planning src/mazebot/exploration
 
 .PHONY: install test lint demo clean browser
