@@ -80,3 +80,41 @@ def test_matches_evo_ape() -> None:
     m = metrics.APE(metrics.PoseRelation.translation_part)
     m.process_data((tr, te))
     assert ate(t, est, t, ref).rmse_m == pytest.approx(m.get_statistic(metrics.StatisticsType.rmse), rel=1e-6)
+
+
+def _maps() -> tuple:
+    from mazebot.grid import GridSpec, OccupancyGrid
+
+    spec = GridSpec(0.0, 0.0, 1.0, 6, 3)
+    truth = OccupancyGrid(spec, np.array([[100, -1, -1, 100, -1, -1],
+                                          [100, -1, -1, 100, -1, -1],
+                                          [100, 100, 100, 100, -1, -1]], dtype=np.int8))
+    return spec, truth
+
+
+def test_coverage_counts_only_cells_reachable_from_home() -> None:
+    from mazebot.grid import OccupancyGrid
+    from mazebot.metrics import coverage, reachable_free
+
+    spec, truth = _maps()
+    reach = reachable_free(truth, (1.5, 0.5))
+    assert reach.sum() == 4  # the 2x2 room left of the wall at x = 3; the right room is not reachable
+    est = OccupancyGrid.empty(spec)
+    est.cells[0, 1:3] = -5
+    est.cells[:, 4:] = -5  # known, but not reachable from home: does not count
+    assert coverage(truth, est, (1.5, 0.5)) == pytest.approx(0.5)
+    assert coverage(truth, est, (3.5, 0.5)) == 0.0  # home inside a wall
+
+
+def test_map_accuracy_with_one_cell_hit_tolerance() -> None:
+    from mazebot.grid import OccupancyGrid
+    from mazebot.metrics import map_accuracy
+
+    spec, truth = _maps()
+    est = OccupancyGrid.empty(spec)
+    est.cells[0, 0] = 50   # occupied, right
+    est.cells[0, 1] = 50   # occupied beside a truth wall: within tolerance
+    est.cells[0, 5] = 50   # occupied, two cells from any wall: wrong
+    est.cells[1, 1] = -50  # free, right
+    est.cells[1, 3] = -50  # free on a wall: wrong
+    assert map_accuracy(truth, est) == pytest.approx(3 / 5)

@@ -12,8 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
 
 from .geometry import interpolate_poses, relative, wrap_angle
+from .grid import GridSpec, OccupancyGrid
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,3 +97,64 @@ def relative_errors(est: ArrayLike, ref: ArrayLike, pairs: ArrayLike) -> tuple[N
     dr = relative(r[p[:, 0]], r[p[:, 1]])
     err = relative(dr, de)
     return np.hypot(err[:, 0], err[:, 1]), np.abs(wrap_angle(err[:, 2]))
+
+
+# ---------------------------------------------------------------- maps
+
+
+def _resample_to(truth_spec: GridSpec, grid: OccupancyGrid) -> NDArray[np.int8]:
+    """Cells of ``grid`` sampled at the centres of ``truth_spec``'s cells (0 outside ``grid``)."""
+    if grid.spec == truth_spec:
+        return grid.cells
+    iy, ix = np.mgrid[0 : truth_spec.height, 0 : truth_spec.width]
+    x, y = truth_spec.cell_to_world(ix, iy)
+    gx, gy = grid.spec.world_to_cell(x, y)
+    inside = grid.spec.contains(gx, gy)
+    out = np.zeros(truth_spec.shape, dtype=np.int8)
+    out[inside] = grid.cells[gy[inside], gx[inside]]
+    return out
+
+
+def reachable_free(truth: OccupancyGrid, home_xy: tuple[float, float], region: NDArray[np.bool_] | None = None
+                   ) -> NDArray[np.bool_]:
+    """Truth-free cells 4-connected to the home cell (within ``region`` if given)."""
+    free = truth.cells < 0
+    if region is not None:
+        free &= region
+    ix, iy = truth.spec.world_to_cell_scalar(*home_xy)
+    if not (0 <= ix < truth.spec.width and 0 <= iy < truth.spec.height) or not free[iy, ix]:
+        return np.zeros_like(free)
+    labels, _ = ndimage.label(free)
+    return np.asarray(labels == labels[iy, ix])
+
+
+def coverage(truth: OccupancyGrid, estimate: OccupancyGrid, home_xy: tuple[float, float],
+             region: NDArray[np.bool_] | None = None) -> float:
+    """Fraction of the truth-free cells reachable from home that the estimated map knows to be free."""
+    reach = reachable_free(truth, home_xy, region)
+    n = int(reach.sum())
+    if n == 0:
+        return 0.0
+    est = _resample_to(truth.spec, estimate)
+    return float(np.count_nonzero(reach & (est < 0)) / n)
+
+
+def map_accuracy(truth: OccupancyGrid, estimate: OccupancyGrid, region: NDArray[np.bool_] | None = None) -> float:
+    """Agreement of the estimated map with the truth on the cells the estimate knows (log-odds ≠ 0).
+
+    A known cell agrees when its class (occupied > 0 / free < 0) is the truth's, except that an estimated
+    occupied cell also agrees when a truth-occupied cell lies in its 8-neighbourhood: a wall face on a
+    cell border puts lidar endpoints on either side of it, so a one-cell tolerance on hits is the grid's
+    own resolution, not leniency. Cells the truth does not know (0) are not judged.
+    """
+    est = _resample_to(truth.spec, estimate)
+    t = truth.cells
+    judged = (est != 0) & (t != 0)
+    if region is not None:
+        judged &= region
+    n = int(judged.sum())
+    if n == 0:
+        return 0.0
+    near_wall = ndimage.binary_dilation(t > 0, structure=np.ones((3, 3), dtype=bool))
+    ok = ((est < 0) & (t < 0)) | ((est > 0) & near_wall)
+    return float(np.count_nonzero(ok & judged) / n)
