@@ -69,19 +69,21 @@ class LogReader:
         self.size = self.path.stat().st_size
         with open(self.path, "rb") as f:
             head = f.read(4)
-        if self.size and head != LCM_MAGIC:
+        if not LCM_MAGIC.startswith(head[: self.size]) or (self.size >= 4 and head != LCM_MAGIC):
             raise file_error(LogFormatError, self.path, "not an LCM log (bad magic number at byte 0)")
         self.channels = None if channels is None else frozenset(channels)
         self.decode = decode
         self.stats = LogStats()
 
     def __iter__(self) -> Iterator[LogEvent]:
-        if self.size == 0:
+        if self.size < _EVENT_HEADER.size:
+            if self.size:
+                self.stats.truncated_at = 0
             return
         log = lcm.EventLog(str(self.path), "r")
         st = self.stats
         last_num: int | None = None
-        end_of_good = 0
+        good_bytes = 0  # the sum of whole events read: lcm's tell() runs ahead into a damaged tail
         try:
             while True:
                 try:
@@ -90,7 +92,7 @@ class LogReader:
                     break
                 if ev is None:
                     break
-                end_of_good = log.tell()
+                good_bytes += _EVENT_HEADER.size + len(ev.channel.encode("utf-8")) + len(ev.data)
                 if last_num is not None and ev.eventnum > last_num + 1:
                     st.skipped_events += ev.eventnum - last_num - 1
                 last_num = ev.eventnum
@@ -112,9 +114,10 @@ class LogReader:
                 yield LogEvent(ev.timestamp * 1e-6, ev.channel, m, data, ev.eventnum)
         finally:
             log.close()
-        if end_of_good < self.size:
-            # lcm stops quietly at a cut-off event: bytes left after the last good event are damage.
-            st.truncated_at = end_of_good
+        if good_bytes < self.size:
+            # lcm stops quietly at a cut-off event and skips corrupt bytes: what whole events do not
+            # account for is damage. Without a resync it all lies after the last good event.
+            st.truncated_at = good_bytes
 
     @property
     def damage(self) -> str | None:
@@ -122,7 +125,7 @@ class LogReader:
         parts = []
         if self.stats.truncated_at is not None:
             parts.append(
-                f"truncated: {self.size - self.stats.truncated_at} bytes after byte {self.stats.truncated_at} "
+                f"truncated or damaged: {self.size - self.stats.truncated_at} bytes after the last whole event "
                 f"(event {self.stats.events}) could not be read"
             )
         if self.stats.skipped_events:

@@ -1,0 +1,139 @@
+"""Property tests: every parser either returns a valid value or raises its one-line InputError — never
+anything else — on arbitrary input, and bad CLI values are one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mazebot.errors import InputError
+from mazebot.grid import GridSpec, OccupancyGrid
+from mazebot.io.lcmlog import LogReader, LogWriter
+from mazebot.io.mapfile import format_map, read_map, read_pgm_yaml
+from mazebot.io.tum import read_tum, write_tum
+
+_SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def _tmp(name: str, data: bytes) -> Path:
+    d = Path(tempfile.mkdtemp())
+    p = d / name
+    p.write_bytes(data)
+    return p
+
+
+def _one_line(e: BaseException) -> None:
+    assert isinstance(e, InputError)
+    assert "\n" not in str(e)
+
+
+@_SETTINGS
+@given(st.binary(max_size=300))
+def test_map_parser_on_arbitrary_bytes(data: bytes) -> None:
+    p = _tmp("x.map", data)
+    try:
+        g = read_map(p)
+    except InputError as e:
+        _one_line(e)
+        assert str(e).startswith(str(p))
+    else:
+        assert g.cells.shape == (g.spec.height, g.spec.width)
+
+
+@_SETTINGS
+@given(st.integers(1, 6), st.integers(1, 6), st.integers(0, 40), st.sampled_from(["drop", "add", "junk", "ok"]))
+def test_map_parser_on_damaged_maps(w: int, h: int, k: int, how: str) -> None:
+    g = OccupancyGrid(GridSpec(0.0, 0.0, 0.05, w, h), np.full((h, w), -3, dtype=np.int8))
+    text = format_map(g)
+    tokens = text.split()
+    if how == "drop":
+        tokens = tokens[: max(5, len(tokens) - 1 - k % 3)]
+    elif how == "add":
+        tokens = tokens + ["1"] * (1 + k % 3)
+    elif how == "junk":
+        tokens[min(len(tokens) - 1, 5 + k % (w * h))] = "x"
+    p = _tmp("d.map", (" ".join(tokens[:5]) + "\n" + " ".join(tokens[5:])).encode())
+    if how == "ok":
+        assert read_map(p) == g
+    else:
+        with pytest.raises(InputError) as ei:
+            read_map(p)
+        _one_line(ei.value)
+
+
+@_SETTINGS
+@given(st.binary(max_size=200))
+def test_pgm_yaml_parser_on_arbitrary_pgm(data: bytes) -> None:
+    p = _tmp("m.pgm", data)
+    (p.parent / "m.yaml").write_text("image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    try:
+        read_pgm_yaml(p.parent / "m.yaml")
+    except InputError as e:
+        _one_line(e)
+
+
+@_SETTINGS
+@given(st.text(max_size=300))
+def test_yaml_parser_on_arbitrary_text(text: str) -> None:
+    p = _tmp("m.yaml", text.encode("utf-8", "replace"))
+    try:
+        read_pgm_yaml(p)
+    except InputError as e:
+        _one_line(e)
+
+
+@_SETTINGS
+@given(st.binary(max_size=400))
+def test_lcm_log_reader_on_arbitrary_bytes(data: bytes) -> None:
+    p = _tmp("x.log", data)
+    try:
+        r = LogReader(p)
+    except InputError as e:
+        _one_line(e)
+        return
+    evs = list(r)
+    assert r.stats.events == len(evs)
+
+
+@_SETTINGS
+@given(st.integers(1, 30), st.integers(0, 200))
+def test_lcm_log_cut_anywhere_keeps_every_whole_event(n: int, cut: int) -> None:
+    d = Path(tempfile.mkdtemp())
+    with LogWriter(d / "a.log") as w:
+        for i in range(n):
+            w.write("CH", bytes([i % 256]) * (i + 9), i)
+    data = (d / "a.log").read_bytes()
+    sizes = [4 + 8 + 8 + 4 + 4 + 2 + (i + 9) for i in range(n)]
+    keep = max(0, len(data) - cut)
+    (d / "b.log").write_bytes(data[:keep])
+    whole = int(np.searchsorted(np.cumsum(sizes), keep, side="right"))
+    r = LogReader(d / "b.log")
+    assert len(list(r)) == whole
+    assert (r.damage is None) == (keep == sum(sizes[:whole]))
+
+
+@_SETTINGS
+@given(st.text(max_size=300))
+def test_tum_reader_on_arbitrary_text(text: str) -> None:
+    p = _tmp("t.tum", text.encode("ascii", "replace"))
+    try:
+        t, poses = read_tum(p)
+    except InputError as e:
+        _one_line(e)
+    else:
+        assert len(t) == len(poses)
+
+
+def test_tum_round_trip(tmp_path: Path) -> None:
+    t = np.array([0.0, 0.5, 1.25])
+    p = np.array([[0.0, 1.0, 0.0], [1.5, -2.0, 3.0], [2.0, 2.0, -3.1]])
+    write_tum(tmp_path / "a.tum", t, p)
+    t2, p2 = read_tum(tmp_path / "a.tum")
+    assert t2 == pytest.approx(t)
+    assert p2[:, :2] == pytest.approx(p[:, :2], abs=1e-6)
+    assert np.angle(np.exp(1j * (p2[:, 2] - p[:, 2]))) == pytest.approx(0.0, abs=1e-6)
