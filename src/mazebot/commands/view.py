@@ -1,0 +1,77 @@
+"""``mazebot view``: the web viewer for a recorded log (play/pause/seek) or a live bus (a robot)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+from ..channels import DEFAULT_ROBOT_URL
+from ..errors import ConfigError, InputError
+from ._common import nonneg_int, positive_float
+
+DEFAULT_PORT = 8765
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "view", help="web viewer of a log or a live bus (map, poses, particles, lidar, path)",
+        description="Serve the viewer page on http://HOST:PORT/: replay an LCM log with play/pause/seek, "
+                    "or show a live bus (--lcm-url, e.g. a robot's).",
+    )
+    p.add_argument("log", nargs="?", help="LCM log to replay")
+    p.add_argument("--lcm-url", metavar="URL", nargs="?", const=DEFAULT_ROBOT_URL,
+                   help=f"view a live LCM bus instead of a log (no URL: {DEFAULT_ROBOT_URL})")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only; 0.0.0.0 opens it to the network)")
+    p.add_argument("--port", type=nonneg_int, default=DEFAULT_PORT,
+                   help=f"TCP port (default {DEFAULT_PORT}; 0 picks a free one)")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="log playback rate (default 1)")
+    p.add_argument("--paused", action="store_true", help="start the log paused at 0")
+    p.add_argument("--loop", action="store_true", help="replay the log from the start when it ends")
+    p.add_argument("--max-s", type=positive_float, default=math.inf, metavar="S",
+                   help="stop after S seconds of wall time (scripts, tests)")
+    p.set_defaults(func=cmd_view)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from ..viewer import ViewerNode, ViewerState
+    from ..viewer.playback import LogPlayer
+    from ..viewer.server import ViewerServer
+
+    if (args.log is None) == (args.lcm_url is None):
+        raise InputError("give either a LOG to replay or --lcm-url URL for a live bus")
+    if args.port > 65535:
+        raise ConfigError(f"--port must lie in 0..65535, got {args.port}")
+    state = ViewerState()
+    player = loop = None
+    if args.log is not None:
+        player = LogPlayer(args.log, state, speed=args.speed, playing=not args.paused, loop=args.loop)
+        if player.damage:
+            print(f"mazebot view: warning: {player.damage}", file=sys.stderr)
+    else:
+        from ..runner import WallLoop
+
+        try:
+            loop = WallLoop(args.lcm_url)
+        except (OSError, RuntimeError, ValueError) as e:
+            raise InputError(f"--lcm-url {args.lcm_url}: cannot open the bus ({e})") from None
+        ViewerNode(loop.ctx, state)
+    server = ViewerServer(state, host=args.host, port=args.port, control=player)
+    try:
+        server.start()
+    except OSError as e:
+        raise InputError(f"{args.host}:{args.port}: cannot listen ({e.strerror or e}); try another --port, "
+                         "or --port 0 for a free one") from None
+    what = f"{args.log} ({player.duration_s:.1f} s)" if player is not None else args.lcm_url
+    print(f"mazebot view: {what} on {server.url}  (Ctrl-C to stop)", flush=True)
+    try:
+        if player is not None:
+            player.run(max_s=args.max_s)
+        else:
+            assert loop is not None
+            loop.run(max_s=args.max_s)
+    finally:
+        server.stop()
+    return 0
