@@ -1,0 +1,1 @@
+"""Motion control: wheel-velocity PID (the firmware's loop) and the path follower (pure core, no LCM)."""

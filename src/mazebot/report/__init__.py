@@ -1,0 +1,1 @@
+"""Report tables and figures (matplotlib on Agg; an edge package the core never imports)."""
