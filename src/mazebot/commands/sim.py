@@ -1,0 +1,99 @@
+"""``mazebot sim --world FILE.map --drive square --out DIR``: record a simulated drive to an LCM log.
+
+Writes ``DIR/run.log`` (every channel, stamped with sim time) and ``DIR/summary.json`` (what happened, from
+the simulator's truth). Same world, drive and seed give a byte-identical log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from .. import channels as ch
+from ..errors import ConfigError
+from ..geometry import Pose2D
+from ..io.atomic import atomic_write_json
+from ..nodes.sim_node import ScriptedDriveNode, SimNode
+from ..runner import Lockstep
+from ..sim.drive import DRIVES
+from ..sim.simulator import SimConfig
+from ..sim.world import load_world
+from ._common import finite_float, nonneg_int, positive_int
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("sim", help="simulate the MBot driving a scripted path; record an LCM log",
+                       description="Run the simulator in lockstep with a scripted open-loop drive and record "
+                       "every channel (LIDAR, MBOT_ENCODERS, MBOT_IMU, TRUE_POSE, SIM_STATUS, MBOT_VEL_CMD, ...) "
+                       "to DIR/run.log, with DIR/summary.json.")
+    p.add_argument("--world", required=True, help="a .map or PGM+YAML world (a FILE.json sidecar beside it is read)")
+    p.add_argument("--start", nargs=3, type=finite_float, metavar=("X", "Y", "THETA"), default=None,
+                   help="start pose (metres, radians); overrides the sidecar's")
+    p.add_argument("--drive", choices=sorted(DRIVES), default="square",
+                   help="scripted drive: square (1 m sides, 0.2 m/s, pi/4 rad/s turns), line (1 m), spin (one turn)")
+    p.add_argument("--out", required=True, help="output folder (run.log, summary.json)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="noise seed (default 0)")
+    p.add_argument("--realtime", action="store_true", help="pace the run to the wall clock")
+    p.add_argument("--rays", type=positive_int, default=None, help="lidar rays per revolution (default 290)")
+    p.add_argument("--no-lidar", action="store_true", help="do not simulate the lidar")
+    p.set_defaults(func=cmd_sim)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    start = Pose2D(*args.start) if args.start is not None else None
+    world = load_world(args.world, start=start)
+    cfg = SimConfig(lidar_enabled=not args.no_lidar)
+    if args.rays is not None:
+        cfg = replace(cfg, lidar=replace(cfg.lidar, rays_per_rev=args.rays))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: --out must be a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "run.log"
+    tmp = out / ".run.log.tmp"
+    script = DRIVES[args.drive]()
+
+    ls = Lockstep(realtime=args.realtime)
+    ls.record(tmp)
+    node = SimNode(ls.ctx, world, cfg, args.seed)
+    drive = ScriptedDriveNode(ls.ctx, script)
+    wall0 = time.perf_counter()
+    try:
+        t_end = ls.run_until(drive.end_s)
+    finally:
+        ls.close()
+    wall = time.perf_counter() - wall0
+    os.replace(tmp, log_path)  # the log appears whole or not at all
+
+    sim = node.sim
+    pose = sim.true_pose(t_end)
+    status = sim.status(t_end)
+    summary = {
+        "world": str(args.world),
+        "start": [world.start.x, world.start.y, world.start.theta],
+        "drive": script.name,
+        "seed": args.seed,
+        "duration_s": t_end,
+        "lidar": {"enabled": cfg.lidar_enabled, "rays_per_rev": cfg.lidar.rays_per_rev,
+                  "rate_hz": cfg.lidar.rate_hz},
+        "rates_hz": {"physics": cfg.physics_hz, "firmware": cfg.firmware_hz, "true_pose": cfg.true_pose_hz,
+                     "status": cfg.status_hz},
+        "final_true_pose": [pose.x, pose.y, pose.theta],
+        "distance_m": status.distance_m,
+        "collisions": status.collisions,
+        "contact_s": status.contact_s,
+        "escaped": status.escaped,
+        "messages": dict(sorted(ls.bus.published.items())),
+        "log": str(log_path),
+    }
+    atomic_write_json(out / "summary.json", summary)
+    n_lidar = ls.bus.published.get(ch.LIDAR, 0)
+    print(f"{log_path}: {script.name} drive, {t_end:.1f} s simulated in {wall:.2f} s wall "
+          f"({t_end / wall if wall > 0 else float('inf'):.0f}x), {sum(ls.bus.published.values())} messages "
+          f"({n_lidar} scans), {status.distance_m:.2f} m driven, {status.collisions} collisions, final pose "
+          f"({pose.x:.3f}, {pose.y:.3f}, {pose.theta:.3f})")
+    return 0

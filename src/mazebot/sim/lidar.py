@@ -1,0 +1,281 @@
+"""The RPLidar A1 model and the grid ray caster.
+
+What the real scans look like (read with :class:`mazebot.io.lcmlog.LogReader` from
+``../shared/data/mbot-logs/``, each scan cast against its arena map from the log's TRUE_POSE):
+
+* ``thetas`` are **clockwise** angles in the robot frame: a ray points along ``pose.theta - thetas[k]`` in
+  the world. Cast that way, 80 % of the first scan of ``drive_square_no_slam.log`` lies within 5 cm of
+  ``drive_square_10mx10m_5cm.map`` (27 % with ``+ thetas``), and the same holds for the other two logs
+  and their convex maps. The MBot course's SLAM reads them so too (botlab ``moving_laser_scan.cpp``:
+  ``ray.theta = wrap_to_pi(rayPose.theta - scan.thetas[n])``).
+* ``drive_square_no_slam.log``: 290-297 rays per scan, ``thetas`` increasing from about 0.003 to 6.27 rad,
+  about 13.7 scans/s; ``times[k] = utime + ~790 + k`` µs (1 µs steps, not real); ``intensities`` 47 for a
+  return and 0 with range 0 (no return, 0.33 % of rays); ranges from 0.28 m.
+* ``lcmlog-2017-12-08.log``, ``sweep_convex_10mx10m_5cm.log``: an older driver, ~209 rays at ~4.9 Hz,
+  ``thetas`` decreasing from 2 pi to 0 (still clockwise angles), intensities 80/88/96.
+
+The MBot's RPLidar driver (``rplidar_driver.cpp`` of the MBot software, read for this module) calls
+``grabScanDataHq``, which returns once a revolution is complete, and stamps ``utime = now``: the **end** of
+the revolution. Its ``times[k] = prev_time + k * delta`` spread the rays evenly between the previous scan's
+stamp and this one, increasing with ``k``; ``intensities = quality >> 2``.
+
+The simulated scan has that layout: ``thetas[k] = 2 pi (k + u) / n`` (clockwise, increasing in [0, 2 pi),
+``u`` a random phase per revolution because the RPLidar's samples are not locked to its revolutions),
+``utime`` the end of the revolution, range 0 and intensity 0 for no return, intensity ``intensity`` for
+a return. ``times[]`` are the true moments each ray was measured: the RPLidar spins clockwise, so the ray
+at clockwise angle ``a`` is measured ``T a / (2 pi)`` after the revolution began (``T`` the period), and
+``times`` increase with ``k`` from about ``utime - T`` to ``utime``. Each ray is cast from the robot's true
+pose at its own time (interpolated between physics steps), so a scan taken while moving is skewed
+exactly as on the real robot.
+
+Ray casting (:func:`cast_rays`) walks the grid cell by cell (Amanatides & Woo, "A fast voxel traversal
+algorithm for ray tracing", Eurographics 1987) and returns the distance at which the ray enters the first
+occupied cell. Cells are half-open, ``[x0, x1) x [y0, y1)`` (the ``floor`` of grid.py): a ray running
+exactly along a cell border belongs to the cell above or to the right of it, and a ray through a cell
+corner touches the corner cell only when the corner point itself lies in it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ConfigError
+from ..grid import GridSpec
+from ._jit import kernel
+from .collision import as_occupancy
+
+TWO_PI = 2.0 * math.pi
+
+
+@kernel
+def _cast_one(occ: NDArray[np.uint8], gx0: float, gy0: float, res: float, ox: float, oy: float, dx: float,
+              dy: float, max_range: float) -> float:
+    h, w = occ.shape
+    ix = math.floor((ox - gx0) / res)
+    iy = math.floor((oy - gy0) / res)
+    # Make the start cell agree with the half-open borders computed below (floor can round across one).
+    while gx0 + ix * res > ox:
+        ix -= 1
+    while gx0 + (ix + 1) * res <= ox:
+        ix += 1
+    while gy0 + iy * res > oy:
+        iy -= 1
+    while gy0 + (iy + 1) * res <= oy:
+        iy += 1
+    if not (0 <= ix < w and 0 <= iy < h):
+        return -1.0
+    if occ[iy, ix] != 0:
+        return 0.0
+    inf = math.inf
+    sx = 1 if dx > 0.0 else (-1 if dx < 0.0 else 0)
+    sy = 1 if dy > 0.0 else (-1 if dy < 0.0 else 0)
+    if sx > 0:
+        tmx = (gx0 + (ix + 1) * res - ox) / dx
+    elif sx < 0:
+        tmx = (gx0 + ix * res - ox) / dx
+    else:
+        tmx = inf
+    if sy > 0:
+        tmy = (gy0 + (iy + 1) * res - oy) / dy
+    elif sy < 0:
+        tmy = (gy0 + iy * res - oy) / dy
+    else:
+        tmy = inf
+    while True:
+        if tmx < tmy:
+            t = tmx
+            ix += sx
+        elif tmy < tmx:
+            t = tmy
+            iy += sy
+        else:
+            # Through a corner. The corner point lies in the cell up/right of it, so with one positive and one
+            # negative direction the ray touches the side cell on the positive axis's side first.
+            t = tmx
+            if t > max_range:
+                return inf
+            if sx > 0 and sy < 0 and 0 <= ix + 1 < w and occ[iy, ix + 1] != 0:
+                return t
+            if sx < 0 and sy > 0 and 0 <= iy + 1 < h and occ[iy + 1, ix] != 0:
+                return t
+            ix += sx
+            iy += sy
+        if t > max_range:
+            return inf
+        if not (0 <= ix < w and 0 <= iy < h):
+            return inf
+        if occ[iy, ix] != 0:
+            return t
+        if sx > 0:
+            tmx = (gx0 + (ix + 1) * res - ox) / dx
+        elif sx < 0:
+            tmx = (gx0 + ix * res - ox) / dx
+        if sy > 0:
+            tmy = (gy0 + (iy + 1) * res - oy) / dy
+        elif sy < 0:
+            tmy = (gy0 + iy * res - oy) / dy
+
+
+@kernel
+def _cast_rays(occ: NDArray[np.uint8], gx0: float, gy0: float, res: float, xs: NDArray[np.float64],
+               ys: NDArray[np.float64], angles: NDArray[np.float64], max_range: float,
+               out: NDArray[np.float64]) -> None:
+    for i in range(xs.shape[0]):
+        out[i] = _cast_one(occ, gx0, gy0, res, xs[i], ys[i], math.cos(angles[i]), math.sin(angles[i]),
+                           max_range)
+
+
+def cast_rays(occupied: NDArray[np.bool_] | NDArray[np.uint8], spec: GridSpec, x: ArrayLike, y: ArrayLike,
+              angles: ArrayLike, max_range_m: float) -> NDArray[np.float64]:
+    """Distances (metres) from each ray's origin to the first occupied cell; ``inf`` for none within range.
+
+    Args:
+        occupied: ``(height, width)``, nonzero for walls.
+        spec: where the grid lies.
+        x: ray origins, metres, shape (n,) (or scalars, broadcast against ``angles``).
+        y: as ``x``.
+        angles: world directions, radians, shape (n,).
+        max_range_m: rays entering a wall farther than this get ``inf``.
+
+    Returns:
+        shape (n,): the distance at which the ray enters the first occupied cell (0 when it starts in one),
+        ``inf`` when it leaves the grid or passes ``max_range_m`` first.
+
+    Raises:
+        ValueError: non-finite input, or an origin outside the grid.
+    """
+    occ = as_occupancy(occupied, spec)
+    xb, yb, ab = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64),
+                                     np.asarray(angles, dtype=np.float64))
+    xs, ys, an = (np.ascontiguousarray(v.reshape(-1)) for v in (xb, yb, ab))
+    if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys)) and np.all(np.isfinite(an))):
+        raise ValueError("ray origins and angles must be finite")
+    if not max_range_m >= 0:
+        raise ValueError(f"max_range_m must be zero or more, got {max_range_m}")
+    out = np.empty(xs.shape[0], dtype=np.float64)
+    _cast_rays(occ, spec.origin_x, spec.origin_y, spec.meters_per_cell, xs, ys, an, float(max_range_m), out)
+    if np.any(out < 0):
+        i = int(np.argmax(out < 0))
+        raise ValueError(f"ray origin ({xs[i]}, {ys[i]}) lies outside the grid")
+    return out.reshape(xb.shape)
+
+
+@dataclass(frozen=True, slots=True)
+class LidarConfig:
+    """The RPLidar A1 as the MBot carries it.
+
+    Attributes:
+        rays_per_rev: rays per revolution. 290: the current-driver log drive_square_no_slam.log has 290-297.
+        rate_hz: revolutions per second. 8 Hz: inside the 5-10 Hz of the RPLidar A1 datasheet (5.5 Hz
+            typical); the shared logs show 4.9 and 13.7 Hz.
+        max_range_m: farthest return, metres. 12 m: RPLidar A1M8 datasheet range.
+        min_range_m: nearest return, metres. 0.15 m: RPLidar A1M8 datasheet.
+        range_noise_std_m: range noise standard deviation, constant part, metres (mazebot's choice).
+        range_noise_frac: range noise standard deviation per metre of range (mazebot's choice: the datasheet
+            gives an accuracy of 1 % of the range below 3 m, about two standard deviations of 0.5 %).
+        dropout_prob: chance that a ray with a return reports none (range 0). 0.0033: the fraction of zero
+            ranges in drive_square_no_slam.log (294 of 89468), whose walls are all within range.
+        intensity: the intensity of a return. 47: the value in drive_square_no_slam.log.
+        mount: lidar pose in the robot frame ``(x m, y m, theta rad)``. MBot Classic: centred, facing forward.
+        random_phase: start each revolution's angles at a random fraction of the ray spacing.
+    """
+
+    rays_per_rev: int = 290
+    rate_hz: float = 8.0
+    max_range_m: float = 12.0
+    min_range_m: float = 0.15
+    range_noise_std_m: float = 0.005
+    range_noise_frac: float = 0.005
+    dropout_prob: float = 0.0033
+    intensity: float = 47.0
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    random_phase: bool = True
+
+    def __post_init__(self) -> None:
+        if self.rays_per_rev < 1:
+            raise ConfigError(f"lidar rays_per_rev must be positive, got {self.rays_per_rev}")
+        if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+            raise ConfigError(f"lidar rate_hz must be positive, got {self.rate_hz}")
+        if not (0 <= self.min_range_m < self.max_range_m and math.isfinite(self.max_range_m)):
+            raise ConfigError(f"lidar ranges must satisfy 0 <= min < max, got {self.min_range_m}, "
+                              f"{self.max_range_m}")
+        if not (self.range_noise_std_m >= 0 and self.range_noise_frac >= 0):
+            raise ConfigError("lidar range noise must be zero or more")
+        if not 0.0 <= self.dropout_prob <= 1.0:
+            raise ConfigError(f"lidar dropout_prob must lie in [0, 1], got {self.dropout_prob}")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True, slots=True)
+class LidarScan:
+    """One revolution, ``lidar_t``-shaped.
+
+    Attributes:
+        utime: end of the revolution, µs.
+        ranges: (n,) metres, 0 for no return.
+        thetas: (n,) radians, clockwise in the robot frame (world direction ``theta - thetas[k]``),
+            increasing in [0, 2 pi).
+        times: (n,) µs, when each ray was measured (increasing with the index).
+        intensities: (n,) ``intensity`` for a return, 0 for none.
+        true_ranges: (n,) metres, the noiseless distance to the wall (inf for none), for tests.
+    """
+
+    utime: int
+    ranges: NDArray[np.float64]
+    thetas: NDArray[np.float64]
+    times: NDArray[np.int64]
+    intensities: NDArray[np.float64]
+    true_ranges: NDArray[np.float64]
+
+
+class Lidar:
+    """The lidar: ray angles and times of a revolution, per-ray poses, casting and noise.
+
+    Args:
+        config: the lidar.
+        occupied: the truth walls, ``(height, width)``.
+        spec: where the grid lies.
+        rng: the lidar's own generator (angle phase, range noise, dropouts).
+    """
+
+    def __init__(self, config: LidarConfig, occupied: NDArray[np.bool_], spec: GridSpec,
+                 rng: np.random.Generator) -> None:
+        self.config = config
+        self.spec = spec
+        self._occ = as_occupancy(occupied, spec)
+        self.rng = rng
+        self._k = np.arange(config.rays_per_rev, dtype=np.float64)
+
+    def scan(self, t_end_s: float, hist_t: NDArray[np.float64], hist_pose: NDArray[np.float64]) -> LidarScan:
+        """The revolution ending at ``t_end_s``, cast from the poses ``hist_pose`` ``(m, 3)`` (theta unwrapped)
+        at times ``hist_t`` (m,) seconds (interpolated linearly, clamped at the ends)."""
+        c = self.config
+        n = c.rays_per_rev
+        period = c.period_s
+        phase = float(self.rng.random()) if c.random_phase else 0.5
+        noise = self.rng.standard_normal(n)
+        drop = self.rng.random(n)
+        thetas = TWO_PI * (self._k + phase) / n  # clockwise
+        t_rays = t_end_s - period * (1.0 - thetas / TWO_PI)
+        px = np.interp(t_rays, hist_t, hist_pose[:, 0])
+        py = np.interp(t_rays, hist_t, hist_pose[:, 1])
+        pth = np.interp(t_rays, hist_t, hist_pose[:, 2])
+        mx, my, mth = c.mount
+        cs, sn = np.cos(pth), np.sin(pth)
+        sx = px + cs * mx - sn * my
+        sy = py + sn * mx + cs * my
+        true = cast_rays(self._occ, self.spec, sx, sy, pth + mth - thetas, c.max_range_m)
+        hit = np.isfinite(true)
+        r = np.where(hit, true, 0.0)
+        meas = r + (c.range_noise_std_m + c.range_noise_frac * r) * noise
+        ok = hit & (drop >= c.dropout_prob) & (meas >= c.min_range_m) & (meas <= c.max_range_m)
+        ranges = np.where(ok, meas, 0.0)
+        times = np.rint(t_rays * 1e6).astype(np.int64)
+        return LidarScan(round(t_end_s * 1e6), ranges, thetas, times, np.where(ok, c.intensity, 0.0), true)

@@ -1,0 +1,289 @@
+"""Seeded maze generator: a perfect maze (recursive backtracker), optional loops and an exit gap, drawn on a
+log-odds grid with thick walls and a free margin outside the outer wall.
+
+Layout. The maze has ``cols x rows`` square cells of side ``cell_m``; maze cell ``(c, r)`` spans
+``[c * cell_m, (c + 1) * cell_m) x [r * cell_m, (r + 1) * cell_m)`` in world metres, so cell (0, 0), the start,
+is the corner cell at the origin. Walls are centred on the lattice lines ``x = k * cell_m`` and
+``y = l * cell_m`` and are ``wall_cells`` grid cells thick (at least 2: 0.1 m at 0.05 m per cell, about the
+course mazes' wall boards); a free corridor is therefore ``cell_m - wall_cells * meters_per_cell`` wide
+(0.4 m by default, twice the MBot's 0.2 m diameter). Outside the outer wall lies a free margin
+(``margin_m``, one maze cell by default) so that a robot leaving through the exit has somewhere to go; the
+grid ends there (the simulator treats the grid's edge as a wall).
+
+Passages are two boolean arrays: ``open_east[r, c]`` (between cells (c, r) and (c + 1, r)), shape
+``(rows, cols - 1)``, and ``open_north[r, c]`` (between (c, r) and (c, r + 1)), shape ``(rows - 1, cols)``.
+A perfect maze has exactly ``cols * rows - 1`` open passages and one path between any two cells.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ConfigError
+from ..geometry import Pose2D
+from ..grid import LOG_ODDS_MAX, LOG_ODDS_MIN, GridSpec, OccupancyGrid
+
+# Truth maps are certain: walls and free space at the ends of the MBot's int8 log-odds range (as the
+# saturated cells of the course's SLAM maps, e.g. drive_square_10mx10m_5cm.map: 127 and -128).
+WALL_LOG_ODDS = LOG_ODDS_MAX
+FREE_LOG_ODDS = LOG_ODDS_MIN
+
+SIDES = ("west", "east", "south", "north")
+
+
+@dataclass(frozen=True, slots=True)
+class MazeConfig:
+    """What maze to build.
+
+    Attributes:
+        cols: maze cells along x (the W of ``--size WxH``).
+        rows: maze cells along y (the H).
+        cell_m: side of a maze cell, wall centre to wall centre, metres. 0.5 m: the issue's default.
+        meters_per_cell: grid resolution, metres. 0.05 m: the MBot maps' resolution (the shared ``*_5cm.map``).
+        wall_cells: wall thickness in grid cells, >= 2 (the issue: walls at least 2 cells thick).
+        loops: fraction (0..1) of the walls a perfect maze keeps inside that are removed, making loops.
+        exit: open a gap in the outer wall at the boundary cell farthest (by path) from the start.
+        margin_m: free space outside the outer wall, metres; None for one maze cell (``cell_m``).
+    """
+
+    cols: int
+    rows: int
+    cell_m: float = 0.5
+    meters_per_cell: float = 0.05
+    wall_cells: int = 2
+    loops: float = 0.0
+    exit: bool = False
+    margin_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.cols < 1 or self.rows < 1:
+            raise ConfigError(f"maze size must be at least 1x1 cells, got {self.cols}x{self.rows}")
+        if not (self.meters_per_cell > 0 and math.isfinite(self.meters_per_cell)):
+            raise ConfigError(f"meters_per_cell must be positive, got {self.meters_per_cell}")
+        if self.wall_cells < 2:
+            raise ConfigError(f"wall_cells must be at least 2, got {self.wall_cells}")
+        n = self.cell_m / self.meters_per_cell
+        if not (math.isfinite(n) and n > 0 and abs(n - round(n)) < 1e-6):
+            raise ConfigError(
+                f"cell_m ({self.cell_m}) must be a whole number of grid cells of {self.meters_per_cell} m")
+        if round(n) - self.wall_cells < 1:
+            raise ConfigError(
+                f"cell_m {self.cell_m} m leaves no corridor between walls {self.wall_cells} cells thick")
+        if not 0.0 <= self.loops <= 1.0:
+            raise ConfigError(f"loops must lie in [0, 1], got {self.loops}")
+        if self.margin_m is not None and not (self.margin_m >= 0 and math.isfinite(self.margin_m)):
+            raise ConfigError(f"margin_m must be zero or more, got {self.margin_m}")
+
+    @property
+    def grid_cells_per_maze_cell(self) -> int:
+        return round(self.cell_m / self.meters_per_cell)
+
+    @property
+    def margin_cells(self) -> int:
+        m = self.cell_m if self.margin_m is None else self.margin_m
+        return round(m / self.meters_per_cell)
+
+    @property
+    def corridor_m(self) -> float:
+        """Free width between two walls, metres."""
+        return (self.grid_cells_per_maze_cell - self.wall_cells) * self.meters_per_cell
+
+
+@dataclass(frozen=True, eq=False)
+class Maze:
+    """A generated maze: its passages, exit and the grid it is drawn on.
+
+    Attributes:
+        config: what was asked for.
+        open_east: ``(rows, cols - 1)``, True where cells (c, r) and (c + 1, r) are joined.
+        open_north: ``(rows - 1, cols)``, True where cells (c, r) and (c, r + 1) are joined.
+        exit_cell: ``(c, r)`` of the cell with the exit gap, or None.
+        exit_side: the side of ``exit_cell`` that is open to the outside (one of :data:`SIDES`), or None.
+        grid: the drawn maze, log-odds (walls :data:`WALL_LOG_ODDS`, everything else :data:`FREE_LOG_ODDS`).
+    """
+
+    config: MazeConfig
+    open_east: NDArray[np.bool_] = field(repr=False)
+    open_north: NDArray[np.bool_] = field(repr=False)
+    exit_cell: tuple[int, int] | None
+    exit_side: str | None
+    grid: OccupancyGrid = field(repr=False)
+
+    @property
+    def start_cell(self) -> tuple[int, int]:
+        return (0, 0)
+
+    def cell_center(self, c: int, r: int) -> tuple[float, float]:
+        """World coordinates (metres) of the centre of maze cell ``(c, r)``."""
+        return ((c + 0.5) * self.config.cell_m, (r + 0.5) * self.config.cell_m)
+
+    @property
+    def start_pose(self) -> Pose2D:
+        """The centre of the corner cell (0, 0), facing its open passage (east if open, else north)."""
+        x, y = self.cell_center(0, 0)
+        east = self.open_east.size > 0 and bool(self.open_east[0, 0])
+        north = self.open_north.size > 0 and bool(self.open_north[0, 0])
+        return Pose2D(x, y, 0.0 if east or not north else math.pi / 2)
+
+    @property
+    def bounds_m(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)``: the outer edge of the outer wall, metres."""
+        cfg = self.config
+        h = cfg.wall_cells // 2
+        lo = -h * cfg.meters_per_cell
+        hi = (cfg.wall_cells - h) * cfg.meters_per_cell
+        return (lo, cfg.cols * cfg.cell_m + hi, lo, cfg.rows * cfg.cell_m + hi)
+
+    def passages(self) -> int:
+        """Number of open passages between cells (``cols * rows - 1`` for a perfect maze)."""
+        return int(self.open_east.sum() + self.open_north.sum())
+
+
+def generate_maze(config: MazeConfig, rng: np.random.Generator) -> Maze:
+    """Generate a maze with a seeded generator (recursive backtracker from the start cell (0, 0)).
+
+    The same ``config`` and generator state give the same maze. Loops: each wall the perfect maze keeps
+    between two cells is removed with probability ``config.loops``. Exit: the outer side of the boundary
+    cell farthest from the start along the maze's passages (ties broken by ``rng``), never the start cell
+    unless the maze has one cell.
+    """
+    cols, rows = config.cols, config.rows
+    open_east = np.zeros((rows, max(cols - 1, 0)), dtype=bool)
+    open_north = np.zeros((max(rows - 1, 0), cols), dtype=bool)
+
+    # Recursive backtracker, iterative: walk to a random unvisited neighbour, back up when stuck.
+    visited = np.zeros((rows, cols), dtype=bool)
+    visited[0, 0] = True
+    stack = [(0, 0)]
+    while stack:
+        c, r = stack[-1]
+        nbrs = [(nc, nr) for nc, nr in ((c + 1, r), (c - 1, r), (c, r + 1), (c, r - 1))
+                if 0 <= nc < cols and 0 <= nr < rows and not visited[nr, nc]]
+        if not nbrs:
+            stack.pop()
+            continue
+        nc, nr = nbrs[int(rng.integers(len(nbrs)))]
+        _open(open_east, open_north, c, r, nc, nr)
+        visited[nr, nc] = True
+        stack.append((nc, nr))
+
+    if config.loops > 0.0:
+        # One draw per wall, in a fixed order, so the result depends on the seed only.
+        closed_e = ~open_east
+        closed_n = ~open_north
+        open_east |= closed_e & (rng.random(open_east.shape) < config.loops)
+        open_north |= closed_n & (rng.random(open_north.shape) < config.loops)
+
+    exit_cell: tuple[int, int] | None = None
+    exit_side: str | None = None
+    if config.exit:
+        exit_cell, exit_side = _choose_exit(open_east, open_north, cols, rows, rng)
+
+    grid = _draw(config, open_east, open_north, exit_cell, exit_side)
+    return Maze(config, open_east, open_north, exit_cell, exit_side, grid)
+
+
+def _open(open_east: NDArray[np.bool_], open_north: NDArray[np.bool_], c: int, r: int, nc: int,
+          nr: int) -> None:
+    if nr == r:
+        open_east[r, min(c, nc)] = True
+    else:
+        open_north[min(r, nr), c] = True
+
+
+def path_distances(open_east: NDArray[np.bool_], open_north: NDArray[np.bool_], cols: int, rows: int,
+                   start: tuple[int, int] = (0, 0)) -> NDArray[np.int64]:
+    """Breadth-first passage distances (in cells) from ``start``; -1 where a cell is unreachable."""
+    dist = np.full((rows, cols), -1, dtype=np.int64)
+    dist[start[1], start[0]] = 0
+    q = deque([start])
+    while q:
+        c, r = q.popleft()
+        d = dist[r, c] + 1
+        for nc, nr, ok in (
+            (c + 1, r, c + 1 < cols and open_east[r, c]),
+            (c - 1, r, c >= 1 and open_east[r, c - 1]),
+            (c, r + 1, r + 1 < rows and open_north[r, c]),
+            (c, r - 1, r >= 1 and open_north[r - 1, c]),
+        ):
+            if ok and dist[nr, nc] < 0:
+                dist[nr, nc] = d
+                q.append((nc, nr))
+    return dist
+
+
+def _choose_exit(open_east: NDArray[np.bool_], open_north: NDArray[np.bool_], cols: int, rows: int,
+                 rng: np.random.Generator) -> tuple[tuple[int, int], str]:
+    dist = path_distances(open_east, open_north, cols, rows)
+    candidates: list[tuple[int, int, str]] = []
+    for r in range(rows):
+        for c in range(cols):
+            for side, on_edge in (("west", c == 0), ("east", c == cols - 1), ("south", r == 0),
+                                  ("north", r == rows - 1)):
+                if on_edge and ((c, r) != (0, 0) or cols * rows == 1):
+                    candidates.append((c, r, side))
+    best = max(int(dist[r, c]) for c, r, _ in candidates)
+    top = [cand for cand in candidates if int(dist[cand[1], cand[0]]) == best]
+    c, r, side = top[int(rng.integers(len(top)))]
+    return (c, r), side
+
+
+def _draw(config: MazeConfig, open_east: NDArray[np.bool_], open_north: NDArray[np.bool_],
+          exit_cell: tuple[int, int] | None, exit_side: str | None) -> OccupancyGrid:
+    n = config.grid_cells_per_maze_cell
+    t = config.wall_cells
+    h = t // 2
+    m = config.margin_cells
+    cols, rows = config.cols, config.rows
+    res = config.meters_per_cell
+    width = m + h + cols * n + (t - h) + m
+    height = m + h + rows * n + (t - h) + m
+    # Lattice line k lies at grid index base + k * n, i.e. at world k * cell_m: the origin puts it there.
+    base = m + h
+    spec = GridSpec(-base * res, -base * res, res, width, height)
+    cells = np.full((height, width), FREE_LOG_ODDS, dtype=np.int8)
+
+    def line(k: int) -> int:
+        return base + k * n - h  # first grid index of the wall centred on lattice line k
+
+    # Posts at every lattice point: they stay even where all four walls around them are open.
+    for k in range(cols + 1):
+        for j in range(rows + 1):
+            cells[line(j):line(j) + t, line(k):line(k) + t] = WALL_LOG_ODDS
+
+    def closed_vertical(k: int, r: int) -> bool:  # wall on x = k * cell_m beside row r
+        if k == 0 or k == cols:
+            side = "west" if k == 0 else "east"
+            return not (exit_cell == (k - 1 if k == cols else 0, r) and exit_side == side)
+        return not bool(open_east[r, k - 1])
+
+    def closed_horizontal(j: int, c: int) -> bool:  # wall on y = j * cell_m beside column c
+        if j == 0 or j == rows:
+            side = "south" if j == 0 else "north"
+            return not (exit_cell == (c, j - 1 if j == rows else 0) and exit_side == side)
+        return not bool(open_north[j - 1, c])
+
+    for k in range(cols + 1):
+        for r in range(rows):
+            if closed_vertical(k, r):
+                cells[line(r):line(r + 1) + t, line(k):line(k) + t] = WALL_LOG_ODDS
+    for j in range(rows + 1):
+        for c in range(cols):
+            if closed_horizontal(j, c):
+                cells[line(j):line(j) + t, line(c):line(c + 1) + t] = WALL_LOG_ODDS
+    return OccupancyGrid(spec, cells)
+
+
+def outside_mask(spec: GridSpec, bounds_m: tuple[float, float, float, float]) -> NDArray[np.bool_]:
+    """Cells whose centres lie outside the rectangle ``bounds_m`` (x_min, x_max, y_min, y_max), metres."""
+    xs, _ = spec.cell_to_world(np.arange(spec.width), np.zeros(spec.width))
+    _, ys = spec.cell_to_world(np.zeros(spec.height), np.arange(spec.height))
+    x0, x1, y0, y1 = bounds_m
+    out_x = (xs < x0) | (xs > x1)
+    out_y = (ys < y0) | (ys > y1)
+    return np.asarray(out_y[:, None] | out_x[None, :])
