@@ -1,0 +1,210 @@
+"""Escape: finding the maze's exit on the SLAM map and a goal just outside it.
+
+A maze here is a region enclosed by walls, with an opening of its outer wall to a free margin outside
+(mazebot's generated worlds leave free space around the maze; through the opening the LIDAR sees it).
+
+**Maze extent.** The walls are the occupied cells. They are grouped into connected components
+(8-connectivity) after a dilation by ``merge_cells`` cells, which bridges the gaps SLAM leaves in walls
+(unseen corner posts, grazing angles): gaps up to ``2 * merge_cells`` cells, which at the explorer's 2
+cells (0.2 m at 5 cm) hold no safe cell for the robot anyway, so no passable exit is ever closed. The
+maze is found among the components whose bounding box contains the home cell (the robot starts inside
+the maze) and that look like an enclosure:
+
+* *ring coverage* at least ``min_ring_coverage``: the fraction of the box's border positions (each column
+  of the top and bottom edges, each row of the left and right edges) where the component has a cell within
+  ``1 + merge_cells`` cells of that edge. A maze's outer wall covers its box's border but for the exit
+  (~0.95); a free-standing L covers about half of its box's border;
+* every one of the four sides covered at least ``min_side_coverage``: a dead end seen from inside (three
+  walls and the posts of the fourth side) covers ~0.85 of its border, but its open side only ~0.3, while
+  the side of a maze's outer wall with the exit lacks one maze cell of several;
+* size at least ``min_wall_fraction`` of the largest such component, so that small pieces never count.
+
+Of those, the one with the *smallest* box is the maze — mazebot's simulator ends the world a free margin
+past the maze and shows the world's edge to the LIDAR as a wall, so the SLAM map can hold a second, larger
+ring around the maze — provided no *other* wall piece (of at least 4 cells) lies in a frame of
+``frame_cells`` cells round its box's border (inside and outside it, and past its corners). A maze's
+outer wall is alone there: inner walls join it, and the world's edge lies a margin away. A box that is
+cut short while the map is partial — an inner wall taken for the outer one, because the stretch of outer
+wall joining the rest is not mapped yet — has that rest of the outer wall in its frame, and is rejected.
+
+**Exit cells** are free, safe cells reachable from the robot that lie outside that bounding box by at
+least ``margin_m`` (Chebyshev distance in cells to the box, so the robot's whole body is past the outer
+wall's line). They can exist only if there is an opening wide enough for the robot: reachability comes from
+the planner's safe cells, which keep the robot's radius from walls (and from unknown cells when the planner
+treats unknown as an obstacle, as exploration's does). The **exit goal** is the exit cell with the
+shortest path; its heading points away from the maze's centre.
+
+Caveat: while the maze is only partly mapped, a box that passes all the tests can still be smaller than
+the maze (an unmapped stretch of outer wall longer than the frame), and a cell "outside" it be a corridor
+inside. The explorer therefore re-checks the goal against the grown map on arrival and only then counts
+the escape (see :mod:`mazebot.exploration.explorer`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from ..grid import OccupancyGrid
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+# Wall pieces smaller than this (cells) are SLAM speckle, not walls, for the frame test of maze_box.
+_SPECKLE_CELLS = 4
+
+
+@dataclass(frozen=True, slots=True)
+class CellBox:
+    """An inclusive box of cells: ``ix0 <= ix <= ix1``, ``iy0 <= iy <= iy1``."""
+
+    ix0: int
+    iy0: int
+    ix1: int
+    iy1: int
+
+    def contains(self, ix: int, iy: int) -> bool:
+        return self.ix0 <= ix <= self.ix1 and self.iy0 <= iy <= self.iy1
+
+    @property
+    def area(self) -> int:
+        return (self.ix1 - self.ix0 + 1) * (self.iy1 - self.iy0 + 1)
+
+    def outside_distance(self, ix: NDArray[np.int64], iy: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Chebyshev distance (cells) from cells to the box; 0 inside it."""
+        dx = np.maximum(np.maximum(self.ix0 - ix, ix - self.ix1), 0)
+        dy = np.maximum(np.maximum(self.iy0 - iy, iy - self.iy1), 0)
+        return np.asarray(np.maximum(dx, dy))
+
+
+@dataclass(frozen=True, slots=True)
+class ExitGoal:
+    """A goal outside the maze: position (metres, a cell centre), heading (radians), path length (metres)."""
+
+    x: float
+    y: float
+    theta: float
+    cell: tuple[int, int]
+    path_length_m: float
+
+
+def maze_box(grid: OccupancyGrid, home_cell: tuple[int, int], *, merge_cells: int = 1,
+             min_wall_fraction: float = 0.25, min_ring_coverage: float = 0.75,
+             min_side_coverage: float = 0.5, frame_cells: int = 7) -> CellBox | None:
+    """Bounding box (cells) of the maze's walls, or None when no wall component encloses ``home_cell``.
+
+    Args:
+        grid: The SLAM map.
+        home_cell: ``(ix, iy)`` of the robot's start, inside the maze.
+        merge_cells: Dilation (cells) that joins wall pieces separated by small gaps.
+        min_wall_fraction: Components with fewer cells than this fraction of the largest enclosing one are
+            ignored.
+        min_ring_coverage: Smallest fraction of its box's border a component must cover.
+        min_side_coverage: Smallest fraction of each side of its box a component must cover.
+        frame_cells: Half-width (cells) of the frame round the box's border that must hold no other
+            wall piece. It must stay below the distance of any wall beyond the outer wall where an exit is
+            to be found: an exit cell lies ``margin`` past the box and keeps the robot radius from walls,
+            so ``margin + radius`` in cells (7 at 0.25 m, 0.1 m and 5 cm) is as wide as it can safely be.
+    """
+    occ = grid.cells > 0
+    if not occ.any():
+        return None
+    joined = occ
+    if merge_cells > 0:
+        joined = ndimage.binary_dilation(occ, structure=_EIGHT, iterations=merge_cells)
+    labels, count = ndimage.label(joined, structure=_EIGHT)
+    labels = np.where(occ, labels, 0)  # boxes and sizes of the real wall cells only
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    hx, hy = home_cell
+    band = 1 + merge_cells
+    enclosing: list[tuple[int, int, CellBox]] = []
+    for k, sl in enumerate(ndimage.find_objects(labels, max_label=count), start=1):
+        if sl is None:
+            continue
+        box = CellBox(int(sl[1].start), int(sl[0].start), int(sl[1].stop) - 1, int(sl[0].stop) - 1)
+        if not box.contains(hx, hy):
+            continue
+        iy, ix = np.nonzero(labels[sl] == k)
+        w, h = box.ix1 - box.ix0 + 1, box.iy1 - box.iy0 + 1
+        sides = (np.unique(ix[iy >= h - band]).size / w, np.unique(ix[iy < band]).size / w,
+                 np.unique(iy[ix < band]).size / h, np.unique(iy[ix >= w - band]).size / h)
+        ring = (w * (sides[0] + sides[1]) + h * (sides[2] + sides[3])) / (2 * (w + h))
+        if ring >= min_ring_coverage - 1e-9 and min(sides) >= min_side_coverage - 1e-9:
+            enclosing.append((int(sizes[k]), k, box))
+    if not enclosing:
+        return None
+    largest = max(n for n, _, _ in enclosing)
+    big = [(box.area, -n, box.ix0, box.iy0, k, box) for n, k, box in enclosing
+           if n >= min_wall_fraction * largest]
+    for *_, k, box in sorted(big, key=lambda t: t[:4]):
+        if not _frame_has_other_walls(labels, sizes, k, box, frame_cells):
+            return box
+    return None
+
+
+def _frame_has_other_walls(labels: NDArray[np.int32], sizes: NDArray[np.int64], k: int, box: CellBox,
+                           frame_cells: int) -> bool:
+    """Whether wall pieces other than component ``k`` (and bigger than speckle) lie near the box's border.
+
+    The frame is the box grown by ``frame_cells`` minus the box shrunk by as much: the outer wall's own
+    cells, the corridor just inside it and the first cells outside it. Another wall piece there means the
+    box is cut short: the outer wall goes on, but the piece joining it is not mapped yet.
+    """
+    h, w = labels.shape
+    f = frame_cells
+    x0, y0 = max(box.ix0 - f, 0), max(box.iy0 - f, 0)
+    x1, y1 = min(box.ix1 + f, w - 1), min(box.iy1 + f, h - 1)
+    zone = np.zeros(labels.shape, dtype=bool)
+    zone[y0:y1 + 1, x0:x1 + 1] = True
+    if box.ix1 - box.ix0 > 2 * f and box.iy1 - box.iy0 > 2 * f:
+        zone[box.iy0 + f + 1:box.iy1 - f, box.ix0 + f + 1:box.ix1 - f] = False
+    other = labels[zone]
+    other = other[(other > 0) & (other != k)]
+    return bool(np.any(sizes[other] >= _SPECKLE_CELLS)) if other.size else False
+
+
+def exit_mask(grid: OccupancyGrid, box: CellBox, safe: NDArray[np.bool_], path_lengths_m: NDArray[np.float64],
+              margin_m: float) -> NDArray[np.bool_]:
+    """Cells that count as outside the maze: free, safe, reachable, ``margin_m`` or more past ``box``."""
+    h, w = grid.spec.shape
+    iy, ix = np.mgrid[0:h, 0:w]
+    margin_cells = math.ceil(margin_m / grid.spec.meters_per_cell - 1e-9)
+    outside = box.outside_distance(ix, iy) >= max(margin_cells, 1)
+    return np.asarray(outside & safe & np.isfinite(path_lengths_m) & (grid.cells < 0))
+
+
+def find_exit(grid: OccupancyGrid, box: CellBox, safe: NDArray[np.bool_], path_lengths_m: NDArray[np.float64],
+              margin_m: float, excluded: NDArray[np.bool_] | None = None) -> ExitGoal | None:
+    """The exit goal: the exit cell with the shortest path (ties: row-major order), or None.
+
+    Args:
+        grid: The SLAM map.
+        box: The maze's wall box (:func:`maze_box`).
+        safe: The planner's safe cells, shape (height, width).
+        path_lengths_m: Metres of shortest safe path from the robot, ``np.inf`` unreachable.
+        margin_m: How far past the box an exit cell must lie (metres).
+        excluded: Optional mask of cells not to choose (e.g. blacklisted).
+    """
+    mask = exit_mask(grid, box, safe, path_lengths_m, margin_m)
+    if excluded is not None:
+        mask &= ~excluded
+    iy, ix = np.nonzero(mask)
+    if iy.size == 0:
+        return None
+    lengths = path_lengths_m[iy, ix]
+    best = int(np.lexsort((np.arange(iy.size), lengths))[0])
+    bx, by = int(ix[best]), int(iy[best])
+    x, y = grid.spec.cell_to_world_scalar(bx, by)
+    cx, cy = grid.spec.cell_to_world_scalar(box.ix0, box.iy0)
+    cx2, cy2 = grid.spec.cell_to_world_scalar(box.ix1, box.iy1)
+    theta = math.atan2(y - 0.5 * (cy + cy2), x - 0.5 * (cx + cx2))
+    return ExitGoal(x, y, theta, (bx, by), float(lengths[best]))
+
+
+def is_outside(box: CellBox, cell: tuple[int, int], margin_m: float, meters_per_cell: float) -> bool:
+    """Whether ``cell`` lies ``margin_m`` or more past ``box`` (the test :func:`exit_mask` applies)."""
+    margin_cells = max(math.ceil(margin_m / meters_per_cell - 1e-9), 1)
+    d = box.outside_distance(np.array([cell[0]]), np.array([cell[1]]))
+    return bool(d[0] >= margin_cells)

@@ -1,0 +1,198 @@
+"""Escape: the maze's wall box on synthetic maps (and what must not pass for it), exits, ESCAPING."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mazebot.exploration import (
+    CommandKind,
+    ExplorationState,
+    ExplorationStatus,
+    Explorer,
+    ExplorerConfig,
+    find_exit,
+    maze_box,
+)
+from mazebot.geometry import Pose2D
+from mazebot.grid import GridSpec, OccupancyGrid
+from mazebot.planning import Planner, PlannerConfig
+
+FREE, OCC, UNK = -100, 100, 0
+S = ExplorationState
+ST = ExplorationStatus
+MPC = 0.05
+HOME = (27, 30)
+PLANNER = PlannerConfig(unknown_is_obstacle=True)
+
+
+def _at(ix: float, iy: float, theta: float = 0.0) -> Pose2D:
+    return Pose2D((ix + 0.5) * MPC, (iy + 0.5) * MPC, theta)
+
+
+def pairs(action) -> list[tuple[S, ST]]:
+    return [(r.state, r.status) for r in action.reports]
+
+
+def maze(*, gap: bool = True, world_wall: bool = True, inner_piece: bool = True,
+         outside_known: bool = True) -> OccupancyGrid:
+    """60 x 60 cells (3 m): a square maze wall on cells 15..45 with a 6-cell exit gap in its right wall
+    (iy 28..33), a free margin outside; optionally a wall round the whole world (14-15 cells out) and a
+    free-standing L inside (ix 24..28, iy 24..36) whose bounding box holds home (27, 30)."""
+    cells = np.full((60, 60), FREE if outside_known else UNK, dtype=np.int8)
+    cells[15:46, 15:46] = FREE
+    cells[15, 15:46] = cells[45, 15:46] = OCC
+    cells[15:46, 15] = cells[15:46, 45] = OCC
+    if gap:
+        cells[28:34, 45] = FREE
+    if world_wall:
+        cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = OCC
+    if inner_piece:
+        cells[36, 24:29] = OCC
+        cells[24:37, 24] = OCC
+    return OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells)
+
+
+def _lengths(grid: OccupancyGrid) -> tuple[Planner, np.ndarray]:
+    planner = Planner(grid, PLANNER)
+    return planner, planner.path_lengths_from((_at(*HOME).x, _at(*HOME).y))
+
+
+def test_maze_box_is_the_outer_wall_not_the_world_wall_nor_an_inner_piece() -> None:
+    grid = maze()
+    box = maze_box(grid, HOME, merge_cells=2, frame_cells=7)
+    assert box is not None and (box.ix0, box.iy0, box.ix1, box.iy1) == (15, 15, 45, 45)
+    planner, lengths = _lengths(grid)
+    g = find_exit(grid, box, planner.safe, lengths, 0.3)
+    assert g is not None and g.cell == (51, 30) and g.theta == pytest.approx(0.0)
+    assert g.path_length_m == pytest.approx(24 * MPC)  # straight out through the gap
+    assert maze_box(OccupancyGrid.empty(grid.spec), HOME) is None
+
+
+def test_no_gap_no_exit() -> None:
+    closed = maze(gap=False)
+    box = maze_box(closed, HOME, merge_cells=2, frame_cells=7)
+    assert box is not None
+    planner, lengths = _lengths(closed)
+    assert find_exit(closed, box, planner.safe, lengths, 0.3) is None
+
+
+def test_a_dead_end_is_not_a_maze() -> None:
+    # What the robot sees from a dead end: three walls (and the posts of the fourth side), a corridor on.
+    cells = np.full((60, 60), UNK, dtype=np.int8)
+    cells[16:25, 16:45] = FREE
+    cells[15, 15:27] = cells[25, 15:27] = OCC
+    cells[15:26, 15] = OCC
+    cells[15:17, 25:27] = cells[24:26, 25:27] = OCC  # posts
+    grid = OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells)
+    assert maze_box(grid, (20, 20), merge_cells=2, frame_cells=7) is None
+    # The same three walls with the fourth closed are a maze (of one cell).
+    cells[15:26, 25:27] = OCC
+    assert maze_box(grid, (20, 20), merge_cells=2, frame_cells=7) is not None
+
+
+def test_a_box_cut_short_by_an_unmapped_stretch_of_outer_wall_is_rejected() -> None:
+    # The lower part of a maze: bottom wall, side walls up to iy 32, an inner wall at iy 30 taken for the
+    # top; the side walls go on above an unmapped stretch (iy 33..38) to the real top wall at iy 45.
+    cells = np.full((60, 60), UNK, dtype=np.int8)
+    cells[16:45, 16:45] = FREE
+    cells[15, 15:46] = OCC
+    cells[15:33, 15] = cells[15:33, 45] = OCC
+    cells[30, 15:39] = OCC
+    cells[39:46, 15] = cells[39:46, 45] = OCC
+    cells[45, 15:46] = OCC
+    grid = OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells)
+    assert maze_box(grid, (24, 22), merge_cells=2, frame_cells=0) is not None  # without the frame test
+    assert maze_box(grid, (24, 22), merge_cells=2, frame_cells=7) is None
+
+
+def test_escape_after_exploring_drives_out_and_completes_escaped() -> None:
+    e = Explorer(ExplorerConfig(escape=True))
+    grid = maze()
+    e.step(0.0, grid, _at(*HOME))
+    a = e.step(1.0, grid, _at(*HOME))  # nothing to explore; an exit is reachable
+    assert pairs(a) == [(S.EXPLORING_MAP, ST.COMPLETE), (S.ESCAPING, ST.IN_PROGRESS)]
+    assert a.command is CommandKind.PLAN and a.goal is not None
+    assert (a.goal.x, a.goal.y, a.goal.theta) == pytest.approx((_at(50, 30).x, _at(50, 30).y, 0.0))
+    assert S.ESCAPING.wire == 2  # sent as RETURNING_HOME
+    a = e.step(1.2, grid, _at(40, 30))
+    assert pairs(a) == [(S.ESCAPING, ST.IN_PROGRESS)] and a.command is CommandKind.NONE
+    a = e.step(1.4, grid, _at(50, 30))
+    assert pairs(a) == [(S.ESCAPING, ST.COMPLETE), (S.COMPLETED_EXPLORATION, ST.COMPLETE)]
+    assert a.command is CommandKind.STOP
+    s = e.summary()
+    assert s["escaped"] and s["final_state"] == "COMPLETED_EXPLORATION"
+    assert s["reason"].startswith("escaped: out of the maze at")
+    assert s["exit"] == pytest.approx((_at(50, 30).x, _at(50, 30).y))
+
+
+def test_escape_without_an_exit_returns_home() -> None:
+    e = Explorer(ExplorerConfig(escape=True))
+    grid = maze(gap=False)
+    e.step(0.0, grid, _at(*HOME))
+    e.step(0.5, grid, _at(33, 30))  # moved: not walled in
+    a = e.step(1.0, grid, _at(33, 30))
+    assert pairs(a) == [(S.EXPLORING_MAP, ST.COMPLETE), (S.RETURNING_HOME, ST.IN_PROGRESS)]
+    assert not e.escaped
+
+
+def test_escape_early_leaves_as_soon_as_an_exit_is_seen() -> None:
+    grid = maze()
+    grid.cells[38:43, 18:23] = UNK  # something left to explore inside
+    late = Explorer(ExplorerConfig(escape=True))
+    late.step(0.0, grid, _at(33, 30))
+    assert late.state is S.EXPLORING_MAP and late.target is not None
+    assert late.target.x < 45 * MPC  # inside: the outside is left to the escape
+    early = Explorer(ExplorerConfig(escape=True, escape_early=True))
+    a = early.step(0.0, grid, _at(33, 30))
+    assert pairs(a) == [(S.INITIALIZING, ST.COMPLETE), (S.EXPLORING_MAP, ST.COMPLETE),
+                        (S.ESCAPING, ST.IN_PROGRESS)]
+    assert a.goal is not None and a.goal.x > 50 * MPC
+
+
+def test_outside_frontiers_are_left_to_the_escape() -> None:
+    grid = maze()
+    grid.cells[50:58, 50:58] = UNK  # unexplored corner of the margin, outside the maze
+    e = Explorer(ExplorerConfig(escape=True))
+    e.step(0.0, grid, _at(*HOME))
+    assert e.frontiers and e.target is None  # a frontier, but outside: not a target
+    a = e.step(1.0, grid, _at(*HOME))
+    assert pairs(a)[-1] == (S.ESCAPING, ST.IN_PROGRESS)
+    plain = Explorer(ExplorerConfig())
+    plain.step(0.0, grid, _at(*HOME))
+    assert plain.target is not None and plain.target.x > 45 * MPC  # without escape it is explored
+
+
+def test_an_exit_that_proves_to_be_inside_sends_the_robot_back_to_exploring() -> None:
+    # Known so far: the maze's left part, closed on the right by an inner wall (ix 30, iy 15..36) that
+    # leaves an opening at its top, and the corridor beyond it. Those walls look like a closed maze, so
+    # the corridor looks like the outside.
+    partial = maze(world_wall=False, inner_piece=False, outside_known=False)
+    partial.cells[:, 31:] = UNK
+    partial.cells[16:45, 31:45] = FREE
+    partial.cells[15:37, 30] = OCC
+    e = Explorer(ExplorerConfig(escape=True, escape_early=True))
+    a = e.step(0.0, partial, _at(24, 30))
+    assert e.state is S.ESCAPING and a.goal is not None and a.goal.x > 35 * MPC
+    g = a.goal
+    # Arrived, the whole maze is known (the outside still unknown): the goal lies inside after all.
+    full = maze(world_wall=False, inner_piece=False, outside_known=False)
+    full.cells[15:37, 30] = OCC
+    a = e.step(0.2, full, Pose2D(g.x, g.y, 0.0))
+    assert pairs(a) == [(S.ESCAPING, ST.FAILED), (S.EXPLORING_MAP, ST.IN_PROGRESS)]
+    assert not e.escaped and a.command is CommandKind.PLAN  # on to the frontier at the gap
+    assert a.goal is not None and a.goal.x > 40 * MPC and 28 * MPC < a.goal.y < 34 * MPC
+
+
+def test_escape_gives_up_after_failed_exits_and_goes_home() -> None:
+    e = Explorer(ExplorerConfig(escape=True, max_consecutive_failures=2))
+    grid = maze()
+    e.step(0.0, grid, _at(*HOME))
+    e.step(1.0, grid, _at(33, 30))
+    assert e.state is S.ESCAPING
+    reports = []
+    for k in range(2):
+        e.notify_plan_failed(1.1 + k)
+        reports += pairs(e.step(1.2 + k, grid, _at(33, 30)))
+    assert reports[-2:] == [(S.ESCAPING, ST.FAILED), (S.RETURNING_HOME, ST.IN_PROGRESS)]
+    assert len(e.blacklist) == 2 and not e.escaped
