@@ -102,7 +102,7 @@ def relative_errors(est: ArrayLike, ref: ArrayLike, pairs: ArrayLike) -> tuple[N
 # ---------------------------------------------------------------- maps
 
 
-def _resample_to(truth_spec: GridSpec, grid: OccupancyGrid) -> NDArray[np.int8]:
+def resample_to(truth_spec: GridSpec, grid: OccupancyGrid) -> NDArray[np.int8]:
     """Cells of ``grid`` sampled at the centres of ``truth_spec``'s cells (0 outside ``grid``)."""
     if grid.spec == truth_spec:
         return grid.cells
@@ -135,7 +135,7 @@ def coverage(truth: OccupancyGrid, estimate: OccupancyGrid, home_xy: tuple[float
     n = int(reach.sum())
     if n == 0:
         return 0.0
-    est = _resample_to(truth.spec, estimate)
+    est = resample_to(truth.spec, estimate)
     return float(np.count_nonzero(reach & (est < 0)) / n)
 
 
@@ -147,7 +147,7 @@ def map_accuracy(truth: OccupancyGrid, estimate: OccupancyGrid, region: NDArray[
     cell border puts lidar endpoints on either side of it, so a one-cell tolerance on hits is the grid's
     own resolution, not leniency. Cells the truth does not know (0) are not judged.
     """
-    est = _resample_to(truth.spec, estimate)
+    est = resample_to(truth.spec, estimate)
     t = truth.cells
     judged = (est != 0) & (t != 0)
     if region is not None:

@@ -267,6 +267,17 @@ class RobotPhysics:
             self.k)
         self.k += n
 
+    def teleport(self, pose: Pose2D) -> None:
+        """Move the robot to ``pose`` at once (a kidnap). The heading stays continuous (unwrapped) and the
+        pose history is restarted so no lidar ray is cast from a pose blended across the jump."""
+        th = float(self.state[TH])
+        self.state[X], self.state[Y] = pose.x, pose.y
+        self.state[TH] = th + wrap_angle_scalar(pose.theta - th)
+        self._ring_k[:] = -1
+        self._ring_pose[0] = self.state[[X, Y, TH]]
+        self._ring_k[0] = self.k
+        self._ring_pos = 1
+
     @property
     def t_s(self) -> float:
         """Sim time of the state, seconds (``k * dt_s``)."""

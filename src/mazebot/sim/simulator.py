@@ -189,6 +189,27 @@ class Simulator:
         return SimStatus(round(t_s * 1e6), p.collisions, p.in_contact, p.contact_s, p.distance_m, int(mode),
                          self.world.is_outside(p.pose.x, p.pose.y))
 
+    def kidnap(self, t_s: float, by: tuple[float, float, float]) -> Pose2D:
+        """Teleport the robot by ``by`` = (dx, dy, dtheta) in its own frame (metres, radians) at ``t_s``.
+
+        A jump that would put the robot on a wall, or take it through the outer wall to outside a maze, is
+        shortened (halved up to 8 times, then only the turn is kept), so a kidnap never puts it inside a
+        wall or outside. Returns the new pose.
+        """
+        self.advance_to(t_s)
+        here = self.physics.pose
+        dx, dy, dth = by
+        for _ in range(8):
+            cand = here.compose(Pose2D(dx, dy, dth))
+            if (self.world.fits(cand, self.config.body.params.robot_radius_m)
+                    and self.world.is_outside(cand.x, cand.y) == self.world.is_outside(here.x, here.y)):
+                break
+            dx, dy = dx / 2.0, dy / 2.0
+        else:
+            cand = here.compose(Pose2D(0.0, 0.0, dth))
+        self.physics.teleport(cand)
+        return cand
+
     @property
     def mode(self) -> CommandMode:
         return self.firmware.mode

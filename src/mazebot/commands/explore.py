@@ -1,0 +1,104 @@
+"""``mazebot explore``: the main job — explore an unknown maze, return home, optionally escape."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..geometry import Pose2D
+from ._common import finite_float, fraction, nonneg_int, positive_float, positive_int
+from .maze import maze_size
+
+DEFAULT_MAZE_SIZE = (5, 5)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "explore", help="explore a maze with the whole stack (sim, odometry, SLAM, planner, controller, exploration)",
+        description="Runs simulator, odometry, SLAM, planner, controller and exploration as nodes on one bus. "
+        "Writes OUT/run.log, OUT/summary.json, OUT/map.map and OUT/map.png. Exit code 0 when exploration "
+        "completed, 1 when it failed, 2 for bad input.")
+    w = p.add_argument_group("world (one of)")
+    w.add_argument("--maze", type=nonneg_int, metavar="SEED", help="a generated maze with this seed")
+    w.add_argument("--size", type=maze_size, default=None, metavar="WxH",
+                   help=f"maze cells (default {DEFAULT_MAZE_SIZE[0]}x{DEFAULT_MAZE_SIZE[1]})")
+    w.add_argument("--cell-m", type=positive_float, default=0.5, help="maze cell side, metres (default 0.5)")
+    w.add_argument("--loops", type=fraction, default=0.0, help="fraction of extra openings in a generated maze")
+    w.add_argument("--exit", action="store_true", help="give a generated maze an exit (implied by --escape)")
+    w.add_argument("--world", metavar="FILE", help="a .map or ROS .yaml world (e.g. the shared arena maps)")
+    w.add_argument("--start", type=finite_float, nargs=3, metavar=("X", "Y", "THETA"),
+                   help="start pose in the world (metres, radians)")
+    p.add_argument("--escape", action="store_true", help="once the maze is known, leave it through its exit")
+    p.add_argument("--out", default="runs/explore", help="output folder (default runs/explore)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed of the run's noise and filter (default 0)")
+    p.add_argument("--particles", type=positive_int, default=None, help="SLAM particles (default: SLAM's)")
+    p.add_argument("--max-sim-s", type=positive_float, default=900.0,
+                   help="watchdog: fail past this much sim time (default 900)")
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    p.add_argument("--view", action="store_true", help="serve the live viewer on 127.0.0.1")
+    p.add_argument("--port", type=nonneg_int, default=8765, help="viewer port (default 8765; 0 = any free)")
+    p.add_argument("--lcm-url", default=None,
+                   help="run the nodes on this LCM bus on the wall clock (e.g. udpm://239.255.76.67:7667?ttl=0)")
+    p.add_argument("--no-sim", action="store_true", help="with --lcm-url: do not run the simulator (a real robot)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    f = p.add_argument_group("faults (seeded by --seed)")
+    f.add_argument("--lidar-dropout", type=fraction, default=0.0, metavar="P", help="extra lidar ray dropout rate")
+    f.add_argument("--msg-loss", type=fraction, default=0.0, metavar="P", help="bus message loss rate")
+    f.add_argument("--slip", type=fraction, default=0.0, metavar="S", help="wheel slip std (fraction of travel)")
+    f.add_argument("--gyro-bias", type=finite_float, default=None, metavar="RAD_S", help="z-gyro bias, rad/s")
+    f.add_argument("--kidnap-at", type=positive_float, default=None, metavar="T",
+                   help="teleport the robot at sim time T (0.5 m sideways, a quarter turn)")
+    p.set_defaults(func=cmd_explore)
+
+
+def build_world(args: argparse.Namespace) -> Any:
+    """The world the arguments name: a generated maze or a map file."""
+    from ..sim.maze import MazeConfig, generate_maze
+    from ..sim.world import load_world, world_from_maze
+
+    start = None if args.start is None else Pose2D(*args.start)
+    if (args.maze is None) == (args.world is None):
+        raise ConfigError("explore: give exactly one of --maze SEED or --world FILE")
+    if args.world is not None:
+        return load_world(args.world, start)
+    if args.start is not None:
+        raise ConfigError("explore: --start goes with --world; a generated maze starts in its corner cell")
+    cols, rows = args.size or DEFAULT_MAZE_SIZE
+    cfg = MazeConfig(cols, rows, cell_m=args.cell_m, loops=args.loops, exit=args.exit or args.escape)
+    maze = generate_maze(cfg, np.random.default_rng(args.maze))
+    return world_from_maze(maze, seed=args.maze, name=f"maze {args.maze} ({cols}x{rows})")
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    from ..mission import ExploreConfig, FaultConfig, run_explore
+
+    if args.no_sim and args.lcm_url is None:
+        raise ConfigError("explore: --no-sim needs --lcm-url (the robot's bus)")
+    if args.lcm_url is not None and args.lcm_url.startswith("udpm://") and "ttl=" not in args.lcm_url:
+        args.lcm_url += ("&" if "?" in args.lcm_url else "?") + "ttl=0"  # keep multicast on this host
+    world = build_world(args)
+    faults = FaultConfig(lidar_dropout=args.lidar_dropout, msg_loss=args.msg_loss, slip_std=args.slip,
+                         gyro_bias_rad_s=args.gyro_bias, kidnap_at_s=args.kidnap_at)
+    cfg = ExploreConfig(world=world, out_dir=Path(args.out), escape=args.escape, max_sim_s=args.max_sim_s,
+                        seed=args.seed, particles=args.particles, realtime=args.realtime or args.view,
+                        view=args.view, port=args.port, lcm_url=args.lcm_url, sim=not args.no_sim,
+                        progress=not args.quiet, faults=faults)
+    summary, code = run_explore(cfg)
+    out = Path(args.out)
+    he = summary["home_error_m"]
+    ate = summary["slam_ate_m"]
+    print(f"{summary['final_state']}"
+          + (f" ({summary['reason']})" if summary["reason"] else "")
+          + f": coverage {summary['coverage']:.3f}, map accuracy {summary['map_accuracy']:.3f}, "
+          f"home error {'n/a' if he is None else f'{he:.3f} m'}, escaped {summary['escaped']}, "
+          f"collisions {summary['collisions']}, SLAM ATE {'n/a' if ate is None else f'{ate:.3f} m'}, "
+          f"{summary['sim_time_s']:.0f} s sim in {summary['wall_time_s']:.1f} s "
+          f"(x{summary['realtime_factor']:.1f})")
+    print(f"map: {out / 'map.png'}  summary: {out / 'summary.json'}  log: {out / 'run.log'}")
+    if summary["interrupted"]:
+        return 130
+    return code

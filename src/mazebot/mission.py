@@ -1,0 +1,425 @@
+"""The main job: simulator, odometry, SLAM, planner, controller and exploration as nodes on one bus.
+
+``mazebot explore`` builds a :class:`Mission` from an :class:`ExploreConfig` and runs it. In simulation
+(the default) every node shares one lockstep clock on ``memq://``; the run is deterministic for a seed
+and as fast as the CPU allows (``realtime`` paces it). With ``lcm_url`` the nodes run on that bus on
+the wall clock, so any of them can live on a real robot instead (``sim=False`` when the robot is real).
+
+Frames: the odometry is reset to the world's start pose at t = 0, so the SLAM map frame starts on the
+world frame; what SLAM gets wrong afterwards is measured, not aligned away (``slam_error_m`` beside the
+SE(2)-aligned ``slam_ate_m``).
+
+Artifacts, written as they are made (see :mod:`mazebot.io.atomic`): ``run.log`` (every channel, flushed
+per event), ``summary.json``, ``map.map`` and ``map.png`` (replaced atomically every
+``snapshot_period_s`` of sim time and at the end, in every outcome).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import channels as ch
+from .errors import ConfigError
+from .geometry import Pose2D
+from .grid import OccupancyGrid
+from .io.atomic import atomic_write_json
+from .io.mapfile import write_map
+from .metrics import ate, coverage, map_accuracy
+from .msgs import occupancy_grid_t, pose2D_t, sim_status_t
+from .nodes.controller_node import ControllerNode, ControllerNodeConfig
+from .nodes.convert import grid_from_msg
+from .nodes.exploration_node import ExplorationNode, ExplorationNodeConfig
+from .nodes.odometry_node import OdometryNode, OdometryNodeConfig
+from .nodes.planner_node import PlannerNode, PlannerNodeConfig
+from .nodes.sim_node import SimNode
+from .nodes.slam_node import SlamNode, SlamNodeConfig
+from .runner import Lockstep, NodeContext, WallLoop
+from .sim.simulator import SimConfig
+from .sim.world import World
+
+EXIT_COMPLETED = 0
+EXIT_FAILED = 1
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Faults injected into a simulated run (all seeded through the run's seed).
+
+    Attributes:
+        lidar_dropout: extra fraction of lidar rays returned as 0 (no return), on top of the sensor's own.
+        msg_loss: fraction of messages on the bus lost (every channel but TRUE_POSE and SIM_STATUS, which
+            are the simulator's truth, not robot traffic).
+        slip_std: wheel slip process std (fraction of travel lost, see ``sim.robot.BodyConfig``).
+        gyro_bias_rad_s: z-gyro bias, rad/s (replaces the sim's default residual bias).
+        kidnap_at_s: sim time at which the robot is teleported (None: never).
+        kidnap_by: (dx, dy, dtheta) of the teleport in the robot's frame, metres and radians; a kidnap
+            that would put the robot in a wall is shortened until it fits.
+    """
+
+    lidar_dropout: float = 0.0
+    msg_loss: float = 0.0
+    slip_std: float = 0.0
+    gyro_bias_rad_s: float | None = None
+    kidnap_at_s: float | None = None
+    kidnap_by: tuple[float, float, float] = (0.0, 0.5, math.pi / 2)
+
+    def __post_init__(self) -> None:
+        for name in ("lidar_dropout", "msg_loss"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ConfigError(f"{name} must lie in [0, 1), got {v}")
+        if not 0.0 <= self.slip_std < 1.0:
+            raise ConfigError(f"slip must lie in [0, 1), got {self.slip_std}")
+
+    @property
+    def any(self) -> bool:
+        return bool(self.lidar_dropout or self.msg_loss or self.slip_std or self.gyro_bias_rad_s is not None
+                    or self.kidnap_at_s is not None)
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """One run of the main job.
+
+    Attributes:
+        world: the truth world (with its start pose).
+        out_dir: where the artifacts go.
+        escape: leave the maze through its exit once it is known.
+        max_sim_s: watchdog on sim time: the run ends FAILED past it.
+        seed: the run's seed (sim noise, particle filter).
+        particles: particle count of the SLAM filter (None: SLAM's default).
+        realtime: pace the lockstep clock to the wall clock.
+        view: serve the live viewer. port: its port (0: a free one).
+        lcm_url: run on this bus on the wall clock instead of a lockstep memq:// bus.
+        sim: run the simulator (False when the robot is real).
+        progress: print a progress line to stderr.
+        snapshot_period_s: how often summary.json and the maps are rewritten, sim seconds.
+        faults: injected faults.
+    """
+
+    world: World
+    out_dir: Path
+    escape: bool = False
+    max_sim_s: float = 900.0
+    seed: int = 0
+    particles: int | None = None
+    realtime: bool = False
+    view: bool = False
+    port: int = 8765
+    lcm_url: str | None = None
+    sim: bool = True
+    progress: bool = True
+    snapshot_period_s: float = 10.0
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    controller: ControllerNodeConfig = field(default_factory=ControllerNodeConfig)
+    exploration: ExplorationNodeConfig = field(default_factory=ExplorationNodeConfig)
+    slam: SlamNodeConfig | None = None
+    # The planner's robot radius when driving: the MBot's 0.1 m disc, plus half a 5 cm cell (obstacle
+    # distances are measured between cell centres, and a wall face lies half a cell nearer), plus 2.5 cm
+    # for tracking and SLAM error. The course checker's 0.1 m is a rule about cell centres, not a margin.
+    clearance_radius_m: float = 0.15
+
+    def __post_init__(self) -> None:
+        if not self.max_sim_s > 0:
+            raise ConfigError(f"max-sim-s must be positive, got {self.max_sim_s}")
+        if self.particles is not None and self.particles <= 0:
+            raise ConfigError(f"particles must be positive, got {self.particles}")
+
+
+class _Truth:
+    """The evaluator: records truth and estimates from the bus (not robot software: it reads TRUE_POSE)."""
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self.true_t: list[float] = []
+        self.true_p: list[tuple[float, float, float]] = []
+        self.slam_t: list[float] = []
+        self.slam_p: list[tuple[float, float, float]] = []
+        self.map_msg: Any = None
+        self.sim_status: Any = None
+        ctx.bus.subscribe(ch.TRUE_POSE, pose2D_t, self._true)
+        ctx.bus.subscribe(ch.SLAM_POSE, pose2D_t, self._slam)
+        ctx.bus.subscribe(ch.SLAM_MAP, occupancy_grid_t, self._map)
+        ctx.bus.subscribe(ch.SIM_STATUS, sim_status_t, self._status)
+
+    def _true(self, _c: str, m: Any) -> None:
+        self.true_t.append(m.utime * 1e-6)
+        self.true_p.append((m.x, m.y, m.theta))
+
+    def _slam(self, _c: str, m: Any) -> None:
+        self.slam_t.append(m.utime * 1e-6)
+        self.slam_p.append((m.x, m.y, m.theta))
+
+    def _map(self, _c: str, m: Any) -> None:
+        self.map_msg = m
+
+    def _status(self, _c: str, m: Any) -> None:
+        self.sim_status = m
+
+    @property
+    def true_pose(self) -> Pose2D | None:
+        return Pose2D(*self.true_p[-1]) if self.true_p else None
+
+
+class Mission:
+    """Builds the nodes of one run and drives them to an end (see the module docstring)."""
+
+    def __init__(self, config: ExploreConfig) -> None:
+        self.config = config
+        self.out = Path(config.out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.world = config.world
+        self.home = config.world.start
+        self._wall0 = time.perf_counter()
+        rng = np.random.SeedSequence(config.seed)
+        sim_seed, slam_seed, fault_seed = (int(s.generate_state(1)[0]) for s in rng.spawn(3))
+        self._fault_rng = np.random.default_rng(fault_seed)
+        if config.lcm_url is None:
+            self.loop: Lockstep | WallLoop = Lockstep(realtime=config.realtime)
+        else:
+            self.loop = WallLoop(config.lcm_url)
+        ctx = self.loop.ctx
+        self.ctx = ctx
+        if isinstance(self.loop, Lockstep):
+            self.loop.record(self.out / "run.log")
+        self._install_message_loss()
+        self.truth = _Truth(ctx)
+        self.sim: SimNode | None = None
+        if config.sim:
+            self.sim = SimNode(ctx, self.world, self._sim_config(), sim_seed)
+        self.odometry = OdometryNode(ctx, OdometryNodeConfig())
+        slam_cfg = config.slam or SlamNodeConfig()
+        slam_cfg = replace(slam_cfg, grid=slam_cfg.grid or self.world.grid.spec, seed=slam_seed,
+                           **({"particles": config.particles} if config.particles else {}))
+        self.slam = SlamNode(ctx, slam_cfg)
+        exp_cfg = config.exploration
+        explorer = replace(exp_cfg.explorer, escape=config.escape,
+                           planner=replace(exp_cfg.explorer.planner, robot_radius_m=config.clearance_radius_m))
+        exp_cfg = replace(exp_cfg, explorer=explorer)
+        # One planner configuration for both: targets the explorer judges reachable must be plannable.
+        self.planner = PlannerNode(ctx, PlannerNodeConfig(planner=exp_cfg.explorer.planner))
+        self.controller = ControllerNode(ctx, config.controller)
+        self.exploration = ExplorationNode(ctx, exp_cfg)
+        self.viewer: Any = None
+        if config.view:
+            from .viewer import start_live_viewer
+
+            state, server, node = start_live_viewer(ctx, port=config.port)
+            self.viewer = (state, server, node)
+            print(f"viewer: {server.url}", file=sys.stderr, flush=True)
+        # Put the odometry (and so the SLAM map frame) on the world frame at the start.
+        reset = pose2D_t()
+        reset.utime = ctx.clock.now_utime()
+        reset.x, reset.y, reset.theta = self.home.x, self.home.y, self.home.theta
+        ctx.bus.publish(ch.MBOT_ODOMETRY_RESET, reset)
+        ctx.bus.drain()
+        self._kidnapped = False
+        self._last_snapshot_s = -math.inf
+        self.reason = ""
+        self.interrupted = False
+
+    # ------------------------------------------------------------------ set-up helpers
+
+    def _sim_config(self) -> SimConfig:
+        c = SimConfig()
+        f = self.config.faults
+        if f.lidar_dropout:
+            c = replace(c, lidar=replace(c.lidar, dropout=min(0.99, c.lidar.dropout + f.lidar_dropout)))
+        if f.slip_std:
+            c = replace(c, body=replace(c.body, slip_std=f.slip_std))
+        if f.gyro_bias_rad_s is not None:
+            c = replace(c, imu=replace(c.imu, gyro_bias_rad_s=f.gyro_bias_rad_s))
+        return c
+
+    def _install_message_loss(self) -> None:
+        p = self.config.faults.msg_loss
+        if not p:
+            return
+        rng = self._fault_rng
+        keep = {ch.TRUE_POSE, ch.SIM_STATUS}
+        self.loop.bus.set_drop_filter(lambda channel: channel not in keep and bool(rng.random() < p))
+
+    # ------------------------------------------------------------------ running
+
+    @property
+    def done(self) -> bool:
+        return self.exploration.done
+
+    def _maybe_kidnap(self, t_s: float) -> None:
+        f = self.config.faults
+        if self._kidnapped or f.kidnap_at_s is None or t_s < f.kidnap_at_s or self.sim is None:
+            return
+        self._kidnapped = True
+        self.sim.sim.kidnap(t_s, f.kidnap_by)
+
+    def run(self) -> tuple[dict[str, Any], int]:
+        """Run to the end; returns the summary and the exit code (0 completed, 1 failed)."""
+        cfg = self.config
+        step_s = 1.0
+        old = signal.getsignal(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+        try:
+            if isinstance(self.loop, Lockstep):
+                t = 0.0
+                while not self.done and t < cfg.max_sim_s:
+                    t = self.loop.run_until(min(cfg.max_sim_s, t + step_s), stop=lambda: self.done)
+                    self._tick(t)
+                if self.done:  # let the final status and the stop command go out and be logged
+                    self.loop.run_until(t + 0.5)
+            else:
+                t0 = time.time()
+                while not self.done and time.time() - t0 < cfg.max_sim_s:
+                    self.loop.run(stop=lambda: self.done, max_s=step_s)
+                    self._tick(time.time() - t0)
+            if not self.done:
+                self.reason = f"watchdog: {cfg.max_sim_s:g} s of sim time without finishing"
+        except KeyboardInterrupt:
+            self.interrupted = True
+            self.reason = "interrupted"
+        finally:
+            signal.signal(signal.SIGTERM, old)
+        summary = self.write_artifacts(final=True)
+        self.close()
+        code = EXIT_COMPLETED if summary["final_state"] == "COMPLETED_EXPLORATION" else EXIT_FAILED
+        return summary, code
+
+    def _tick(self, t_s: float) -> None:
+        self._maybe_kidnap(t_s)
+        if self.viewer is not None:
+            self._feed_viewer()
+        if t_s - self._last_snapshot_s >= self.config.snapshot_period_s:
+            self._last_snapshot_s = t_s
+            s = self.write_artifacts(final=False)
+            if self.config.progress:
+                self._progress(s)
+
+    def _progress(self, s: dict[str, Any]) -> None:
+        cov = s["coverage"]
+        print(f"[explore] t={s['sim_time_s']:7.1f} s  {s['final_state']:<22} coverage={cov:5.3f}  "
+              f"targets={len(s['exploration']['targets'])}  x{s['realtime_factor']:.1f} real time",
+              file=sys.stderr, flush=True)
+
+    def _feed_viewer(self) -> None:
+        state = self.viewer[0]
+        ex = self.exploration.explorer
+        cells = [np.asarray(f.cells) for f in ex.frontiers]
+        target = None if ex.target is None else (ex.target.x, ex.target.y)
+        state.update_frontiers(cells, target, units="cell")
+        grid = self.slam_grid()
+        nums: dict[str, Any] = {"sim_time_s": self.ctx.clock.now_s(), "pf_update_ms": self.slam.mean_update_ms()}
+        if grid is not None:
+            nums["coverage"] = self._coverage(grid)
+        st = self.truth.sim_status
+        if st is not None:
+            nums["collisions"] = int(st.collisions)
+            nums["distance_m"] = float(st.distance_m)
+        state.update_numbers(**nums)
+
+    # ------------------------------------------------------------------ evaluation
+
+    def slam_grid(self) -> OccupancyGrid | None:
+        g = self.slam.grid()
+        if g is not None:
+            return g
+        return None if self.truth.map_msg is None else grid_from_msg(self.truth.map_msg)
+
+    def _inside(self) -> Any:
+        return None if self.world.maze is None else ~self.world.outside_mask()
+
+    def _coverage(self, grid: OccupancyGrid) -> float:
+        return coverage(self.world.grid, grid, (self.home.x, self.home.y), self._inside())
+
+    def summary(self) -> dict[str, Any]:
+        now = self.ctx.clock.now_s()
+        wall = time.perf_counter() - self._wall0
+        grid = self.slam_grid()
+        ex = self.exploration.summary()
+        tp = self.truth.true_pose
+        st = self.truth.sim_status
+        slam_ate = slam_err = None
+        if len(self.truth.slam_t) >= 2 and len(self.truth.true_t) >= 2:
+            try:
+                slam_ate = ate(self.truth.slam_t, self.truth.slam_p, self.truth.true_t, self.truth.true_p).rmse_m
+                slam_err = ate(self.truth.slam_t, self.truth.slam_p, self.truth.true_t, self.truth.true_p,
+                               align=False).rmse_m
+            except ValueError:
+                pass
+        final_state = ex["final_state"]
+        if not self.done and (self.reason or self.interrupted):
+            final_state = "FAILED_EXPLORATION"
+        home_err = None if tp is None else self.home.distance(tp)
+        completed = final_state == "COMPLETED_EXPLORATION"
+        return {
+            "final_state": final_state,
+            "reason": self.reason or ex.get("reason") or "",
+            "in_progress": not (self.done or self.reason or self.interrupted),
+            "interrupted": self.interrupted,
+            "returned_home": bool(completed and not self.config.escape and home_err is not None),
+            "home_error_m": home_err,
+            "escape": self.config.escape,
+            "escaped": bool(st.escaped) if st is not None else bool(ex.get("escaped")),
+            "coverage": 0.0 if grid is None else self._coverage(grid),
+            "map_accuracy": 0.0 if grid is None else map_accuracy(self.world.grid, grid),
+            "collisions": int(st.collisions) if st is not None else 0,
+            "sim_time_s": now,
+            "wall_time_s": wall,
+            "realtime_factor": now / wall if wall > 0 else 0.0,
+            "distance_m": float(st.distance_m) if st is not None else 0.0,
+            "slam_ate_m": slam_ate,
+            "slam_error_m": slam_err,
+            "world": self.world.name,
+            "maze": None if self.world.maze is None else {
+                "seed": self.world.maze.seed, "cols": self.world.maze.cols, "rows": self.world.maze.rows,
+                "cell_m": self.world.maze.cell_m, "exit": self.world.maze.exit_cell is not None},
+            "home": [self.home.x, self.home.y, self.home.theta],
+            "final_true_pose": None if tp is None else [tp.x, tp.y, tp.theta],
+            "seed": self.config.seed,
+            "faults": {k: v for k, v in self.config.faults.__dict__.items()},
+            "slam": self.slam.summary(),
+            "exploration": ex,
+            "bus": {"published": dict(self.loop.bus.published), "decode_errors": dict(self.loop.bus.decode_errors)},
+        }
+
+    def write_artifacts(self, final: bool) -> dict[str, Any]:
+        s = self.summary()
+        grid = self.slam_grid()
+        if grid is not None:
+            write_map(self.out / "map.map", grid)
+            if final or self.config.view:
+                self.render_png(grid, s)
+        atomic_write_json(self.out / "summary.json", s)
+        return s
+
+    def render_png(self, grid: OccupancyGrid, s: dict[str, Any]) -> None:
+        from .report.explore_figure import explore_figure
+
+        explore_figure(self.out / "map.png", self.world, grid, np.asarray(self.truth.true_p).reshape(-1, 3),
+                       np.asarray(self.truth.slam_p).reshape(-1, 3), s)
+
+    def close(self) -> None:
+        if self.viewer is not None:
+            _, server, node = self.viewer
+            server.stop()
+            node.close()
+            self.viewer = None
+        if isinstance(self.loop, Lockstep):
+            self.loop.close()
+
+
+def _raise_interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def run_explore(config: ExploreConfig) -> tuple[dict[str, Any], int]:
+    """Build and run one mission; the summary is written in every outcome."""
+    return Mission(config).run()
+
+
+__all__ = ["EXIT_COMPLETED", "EXIT_FAILED", "ExploreConfig", "FaultConfig", "Mission", "run_explore"]
