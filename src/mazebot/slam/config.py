@@ -1,0 +1,318 @@
+"""Typed configuration of the SLAM core: frozen dataclasses, each default with the source of its value.
+
+Built at the edge (CLI, node config, YAML) and passed in; nothing here is module-level mutable state.
+The defaults describe the MBot (RPLidar A1 on a ~0.2 m differential-drive robot, 5 cm grid);
+:func:`carmen_profile` and :func:`wean_profile` give the settings for the classic building data sets
+(SICK laser, 180 beams over 180 degrees), with each change explained.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+
+from ..errors import ConfigError
+
+
+class SlamMode(enum.Enum):
+    """What the SLAM estimates. Values are the CLI spellings; :attr:`mbot_mode` the MBot's slam_mode."""
+
+    MAP = "map"  # mapping only, poses known (MBot slam_mode 0)
+    LOCALIZE = "localize"  # localization only on a given map (MBot slam_mode 2)
+    FULL = "full"  # full SLAM (MBot slam_mode 3)
+
+    @property
+    def mbot_mode(self) -> int:
+        """The ``slam_status_t.slam_mode`` / ``mbot_slam_reset_t.slam_mode`` number (mbot-messages.md)."""
+        return {SlamMode.MAP: 0, SlamMode.LOCALIZE: 2, SlamMode.FULL: 3}[self]
+
+    @classmethod
+    def from_mbot(cls, mode: int) -> SlamMode:
+        table = {0: cls.MAP, 2: cls.LOCALIZE, 3: cls.FULL}
+        if mode not in table:
+            raise ConfigError(f"slam_mode {mode} is not supported (0 mapping, 2 localization, 3 full SLAM)")
+        return table[mode]
+
+
+class RayTiming(enum.Enum):
+    """How each ray's measurement time is found (for the moving-scan deskew)."""
+
+    AUTO = "auto"  # the message's per-ray times when they are real, else UNIFORM
+    PER_RAY = "per_ray"  # trust lidar_t.times[] (µs)
+    UNIFORM = "uniform"  # a uniform revolution of one scan period ending at the scan's utime
+    NONE = "none"  # every ray at the scan's utime (no deskew; e.g. a SICK laser's 13 ms sweep)
+
+
+class SensorModelKind(enum.Enum):
+    LIKELIHOOD_FIELD = "field"  # Probabilistic Robotics §6.4, on a distance transform of the map
+    ENDPOINT = "endpoint"  # the seed's ray-endpoint scoring (§II-C-2): log-odds at/near the endpoint
+
+
+@dataclass(frozen=True, slots=True)
+class LidarConfig:
+    """The lidar and how its ``lidar_t`` messages are read.
+
+    The MBot's ``lidar_t.thetas`` are *clockwise* angles (the RPLidar's own sense): the MBot SLAM maps a
+    ray to the world at ``pose.theta - thetas[n]`` (botlab ``moving_laser_scan.cpp``), and scan-to-scan
+    rotations in the shared 2017 logs agree with the odometry only with that sign (ICP between
+    consecutive scans: RMS misfit 0.009 rad against the odometry's rotations with -theta, 0.055 rad with
+    +theta, drive_square_no_slam). Hence ``theta_sign = -1``.
+    """
+
+    theta_sign: float = -1.0  # robot-frame angle = theta_sign * theta (botlab moving_laser_scan.cpp)
+    min_range_m: float = 0.15  # shorter returns hit the robot itself (botlab moving_laser_scan.cpp: 0.15 m)
+    max_range_m: float = 12.0  # RPLidar A1M8 datasheet: 0.15-12 m measuring range
+    sensor_x_m: float = 0.0  # lidar on the robot's centre (MBot; botlab assumes the same)
+    sensor_y_m: float = 0.0
+    sensor_theta_rad: float = 0.0
+    timing: RayTiming = RayTiming.AUTO
+    # Uniform timing: the rays of a scan are measured in array order, evenly over one revolution that
+    # ends at utime (the driver stamps utime once the revolution is complete). Array order is the order
+    # in which the driver received the rays: the current MBot driver spreads times[] over the revolution
+    # increasing with the index, and the 2017 logs' fake times[] also step up with the index. See the
+    # measurements in mazebot.slam.scan.
+    scan_period_s: float = 0.0  # 0: estimate from the stream of utimes (median spacing)
+    default_period_s: float = 0.1  # until a period is known: RPLidar A1 nominal 10 Hz (datasheet 5.5-10 Hz)
+    # Per-ray times count as real when they span at least this fraction of the period (the 2017 logs'
+    # times[] step by 1 µs: a ~0.3 ms span for a 200 ms revolution).
+    real_times_min_fraction: float = 0.25
+    min_valid_rays: int = 20  # fewer valid rays than this: skip the scan (botlab rejects < 100 of ~290)
+    no_return_clear_m: float = 0.0  # clear along no-return rays up to this range (0: off; a 0 may be glass)
+
+    def __post_init__(self) -> None:
+        if self.theta_sign not in (-1.0, 1.0):
+            raise ConfigError(f"lidar theta_sign must be +1 or -1, got {self.theta_sign}")
+        if not 0.0 <= self.min_range_m < self.max_range_m:
+            raise ConfigError(f"lidar ranges need 0 <= min < max, got {self.min_range_m}, {self.max_range_m}")
+        if self.scan_period_s < 0 or not self.default_period_s > 0:
+            raise ConfigError("lidar scan periods must be positive")
+        if self.min_valid_rays < 1:
+            raise ConfigError("lidar min_valid_rays must be at least 1")
+
+
+@dataclass(frozen=True, slots=True)
+class MappingConfig:
+    """Log-odds ray tracing into the int8 grid."""
+
+    hit_odds: int = 3  # botlab slam_main.cpp --hit-odds default (the MBot's mapping constants)
+    miss_odds: int = 1  # botlab slam_main.cpp --miss-odds default
+    max_range_m: float = 5.0  # botlab slam.cpp: Mapping(5.0f, ...), rays longer than this are not traced
+    meters_per_cell: float = 0.05  # botlab slam.cpp: 10 m x 10 m grid of 0.05 m cells
+    width_m: float = 10.0
+    height_m: float = 10.0
+    grow: bool = True  # enlarge the grid when a ray ends outside it (unknown arenas, building data sets)
+    grow_step_m: float = 5.0  # enlarge by whole steps, to reallocate rarely
+
+    def __post_init__(self) -> None:
+        if not 0 < self.hit_odds <= 127 or not 0 <= self.miss_odds <= 127:
+            raise ConfigError(f"hit/miss odds must lie in 1..127 / 0..127, got {self.hit_odds}, {self.miss_odds}")
+        if not self.max_range_m > 0 or not self.meters_per_cell > 0:
+            raise ConfigError("mapping max_range_m and meters_per_cell must be positive")
+        if not (self.width_m > 0 and self.height_m > 0 and self.grow_step_m > 0):
+            raise ConfigError("map size and grow step must be positive")
+
+
+@dataclass(frozen=True, slots=True)
+class ActionModelConfig:
+    """Rotation–translation–rotation sampling (seed §II-C-1, Table I; Probabilistic Robotics §5.4).
+
+    Standard deviations: rot1 ``k1|α| + k_rot_trans ds``, trans ``k2 ds``, rot2 ``k1|dθ − α| + k_rot_trans
+    ds`` (seed Table I, plus the rotation-from-translation term of Probabilistic Robotics Table 5.6, α2,
+    which the seed omits: without it, straight runs never widen the heading, and heading is the error a
+    slipping wheel makes).
+    """
+
+    k1: float = 0.05  # seed Table IV
+    k2: float = 0.025  # seed Table IV
+    # Heading std per metre of travel: a 1 % wheel-radius mismatch on the MBot's 0.156 m track turns the
+    # robot by 0.01 / 0.156 = 0.064 rad per metre (robot.py geometry); we allow about that.
+    k_rot_trans: float = 0.05
+    # Below this translation the motion is a pure rotation (seed: "thresholding to prevent unnecessary
+    # movements"); atan2 of a sub-millimetre step is noise.
+    min_trans_m: float = 0.001
+    # Motion smaller than both thresholds skips the filter update (Probabilistic Robotics' AMCL
+    # update_min_d / update_min_a idea, at the scale of a map cell and of the lidar's 1 degree spacing).
+    update_min_trans_m: float = 0.005
+    update_min_rot_rad: float = 0.005
+
+    def __post_init__(self) -> None:
+        for n in ("k1", "k2", "k_rot_trans", "min_trans_m", "update_min_trans_m", "update_min_rot_rad"):
+            v = getattr(self, n)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ConfigError(f"action model {n} must be >= 0, got {v}")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorModelConfig:
+    """Scan likelihood: the likelihood field (default) or the seed's endpoint model."""
+
+    kind: SensorModelKind = SensorModelKind.LIKELIHOOD_FIELD
+    # Endpoint-to-obstacle std: quadrature sum of the RPLidar's range error (~1 % of 2-3 m, datasheet),
+    # the 5 cm cell's quantisation (0.05/sqrt(12) = 1.4 cm) and deskew/timing residue (a few cm at
+    # 0.2 m/s over a 0.1-0.2 s revolution): about 5 cm.
+    sigma_hit_m: float = 0.05
+    # Distances beyond this are all "far": the field is truncated (Probabilistic Robotics §6.4) and so
+    # can be updated locally.
+    max_dist_m: float = 0.25
+    # Random-measurement floor relative to the Gaussian's peak: PR §6.4 with z_hit 0.9, z_rand 0.1 over a
+    # 12 m range: (0.1/12) / (0.9 / (sqrt(2 pi) 0.05)) = 1.2e-3.
+    p_floor: float = 1.2e-3
+    beams: int = 90  # rays scored per particle, evenly spaced over the scan (4 degrees apart on a 360 scan)
+    # Beams of one scan are not independent (map errors, deskew residue, correlated across neighbours);
+    # weighting each beam by 1/beam_correlation treats groups of neighbours as one measurement
+    # (Probabilistic Robotics §6.4 "the individual beams are not independent"; AMCL's laser_z_hit hack).
+    beam_correlation: float = 6.0
+    endpoint_occupied_min: int = 0  # endpoint model: log-odds above this count as occupied (grid.py)
+
+    def __post_init__(self) -> None:
+        if not (self.sigma_hit_m > 0 and self.max_dist_m > 0 and 0 < self.p_floor < 1):
+            raise ConfigError("sensor model sigma_hit_m, max_dist_m must be > 0 and p_floor in (0, 1)")
+        if self.beams < 1 or not self.beam_correlation >= 1:
+            raise ConfigError("sensor model beams must be >= 1 and beam_correlation >= 1")
+
+
+@dataclass(frozen=True, slots=True)
+class FilterConfig:
+    """The particle set."""
+
+    particles: int = 300  # chosen for accuracy and speed on the MBot logs and the simulator (see report)
+    resample_ess_fraction: float = 0.5  # resample when ESS < N/2 (Doucet et al. 2000; common practice)
+    init_std_xy_m: float = 0.0  # spread of the initial cloud around the start pose (full SLAM: the map
+    init_std_theta_rad: float = 0.0  # frame is the start pose, so it is exact)
+
+    def __post_init__(self) -> None:
+        if self.particles < 1:
+            raise ConfigError(f"particles must be >= 1, got {self.particles}")
+        if not 0 <= self.resample_ess_fraction <= 1:
+            raise ConfigError("resample_ess_fraction must lie in [0, 1]")
+
+
+@dataclass(frozen=True, slots=True)
+class RefineConfig:
+    """Scan-to-map refinement of the filter's pose (Gauss–Newton on the distance field)."""
+
+    enabled: bool = True
+    iterations: int = 12
+    max_correction_m: float = 0.25  # a larger jump is not a refinement: reject it
+    max_correction_rad: float = 0.25
+    min_inliers: int = 20
+    beams: int = 240  # more rays than the filter: one pose, so cost is small
+    shift_particles: bool = True  # move the whole cloud by the correction (keeps it on the refined pose)
+    # Optionally refine to the posterior mode of scan x cloud: a Gaussian prior with the particle cloud's
+    # covariance (at least the floors below); the scan counts as (beams / beam_correlation)-many
+    # independent measurements, as in the filter's weights. Off by default: a single-map filter's cloud
+    # is overconfident, and the prior then holds the pose off the map (measured on every log: relation
+    # errors fall, e.g. Intel 0.027 -> 0.019 m, but ATE rises, 2017-12-08 0.032 -> 0.077 m, simulator
+    # obstacle world 0.008 -> 0.055 m). Without it each scan snaps the pose to the map on its own, a
+    # jitter of up to half a cell between consecutive scans.
+    prior: bool = False
+    # Floors of the prior's std: a collapsed cloud (all copies of one particle) still lets the scan move
+    # the pose by a fraction of a 5 cm cell (0.01 m) and of the 1-degree beam spacing (0.005 rad).
+    prior_floor_xy_m: float = 0.01
+    prior_floor_rad: float = 0.005
+    # Recovery search: when fewer than this fraction of the endpoints lie within 2 sigma_hit of the map
+    # after refinement, the odometry step was probably wrong (a wheel slipping in a turn: the 2017-12-08
+    # log turns its wheels by 0.9 rad in one second while lidar and motion capture see the robot still),
+    # so search a window around the pose exhaustively, as a correlative scan matcher does (Olson 2009).
+    search: bool = True
+    search_below_inliers: float = 0.8
+    search_min_gain: float = 0.1  # accept the search only if it raises the inlier fraction this much
+    # Window: a slip of the MBot's wheels for one 0.2 s revolution at its 1 rad/s turn rate is at most
+    # 0.2 rad; +-0.35 rad and +-0.2 m leave margin. Steps: one 5 cm cell and 0.02 rad (0.02 rad moves a
+    # 2.5 m endpoint by one cell); the Gauss-Newton polish that follows takes it below the grid.
+    search_half_xy_m: float = 0.2
+    search_step_xy_m: float = 0.05
+    search_half_rad: float = 0.35
+    search_step_rad: float = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class LocalizeConfig:
+    """Localization-only mode: global initialisation and recovery."""
+
+    global_particles: int = 20000  # particles for a global start over the free cells
+    # Converged when the cloud's position std is below this (metres) and heading std below the angle.
+    converged_std_m: float = 0.3
+    converged_std_rad: float = 0.2
+    # Recovery from a wrong pose: after `lost_updates` scans in a row whose best particle explains
+    # under half of the beams (mean per-beam log-likelihood below half the random floor's), start over
+    # with a global initialisation.
+    recovery: bool = True
+    lost_updates: int = 3
+    # Augmented MCL (Probabilistic Robotics Table 8.3): averages of the per-beam likelihood; random
+    # particles with probability max(0, 1 - w_fast / w_slow). Rates: ROS amcl's recovery_alpha_slow /
+    # recovery_alpha_fast examples (0.001, 0.1). Off by default: in the Wean logs people walking past
+    # lower the short-term fit often enough that injections scatter a correct cloud (robotdata1: 54k
+    # particles injected over 713 scans); the lost test above handles a wrong pose.
+    augmented_mcl: bool = False
+    alpha_slow: float = 0.001
+    alpha_fast: float = 0.1
+    # Particles (global start, recovery) are drawn over confidently free cells: log-odds below this.
+    # -20 is P(occupied) < 0.22 on the Wean map's 16-per-nat scale (io/wean.py) and 20 passes of the
+    # MBot's miss_odds 1; it keeps particles out of the half-seen space behind walls of a building map
+    # (the Wean map's grey areas) and out of barely observed cells of a SLAM map.
+    free_max_odds: int = -20
+    # Global localization: each particle takes this many Gauss-Newton steps towards its nearest fit
+    # before weighting, until the cloud converges (a scan-matching proposal; see refine_particles).
+    # 20000 particles over a building leave ~0.3 m and ~10 degrees between neighbours, wider than the
+    # sensor model's sigma: without the steps the particle nearest the truth scores like a random one.
+    global_refine_iterations: int = 4
+
+
+@dataclass(frozen=True, slots=True)
+class SlamConfig:
+    """Everything the SLAM core needs; build at the edge and pass in."""
+
+    mode: SlamMode = SlamMode.FULL
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    action: ActionModelConfig = field(default_factory=ActionModelConfig)
+    sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    localize: LocalizeConfig = field(default_factory=LocalizeConfig)
+
+    def replace(self, **changes: object) -> SlamConfig:
+        """A copy with top-level fields replaced (``cfg.replace(mode=SlamMode.MAP)``)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def with_particles(self, n: int) -> SlamConfig:
+        return dataclasses.replace(self, filter=dataclasses.replace(self.filter, particles=n))
+
+
+def carmen_profile(base: SlamConfig | None = None) -> SlamConfig:
+    """Settings for CARMEN building logs (SICK LMS: 180 beams over 180°, 1 cm range resolution).
+
+    Changes from the MBot defaults, each from the sensor: counter-clockwise beam angles (CARMEN's
+    order), no deskew (a SICK sweep takes 13 ms), readings of 50 m and more mean "no return" in these logs
+    (81.83 m fills the gaps); rays are traced to 20 m instead of the MBot's 5 m (a 0.5-1 degree SICK beam
+    spreads over 18-35 cm at 20 m, a few cells; building corridors are longer than 5 m); the grid starts at
+    20 m x 20 m and grows in 10 m steps.
+    """
+    b = base or SlamConfig()
+    return dataclasses.replace(
+        b,
+        lidar=dataclasses.replace(b.lidar, theta_sign=1.0, timing=RayTiming.NONE, min_range_m=0.05,
+                                  max_range_m=49.9, min_valid_rays=10),
+        mapping=dataclasses.replace(b.mapping, max_range_m=20.0, width_m=20.0, height_m=20.0, grow_step_m=10.0),
+    )
+
+
+def wean_profile(base: SlamConfig | None = None) -> SlamConfig:
+    """Settings for the CMU Wean Hall logs: a 10 cm map, SICK-like laser 25 cm ahead of the centre.
+
+    The laser's 180 readings run counter-clockwise from the right (instruct.txt); ranges are in cm in
+    the file and converted by :mod:`mazebot.io.wean`; 8183 cm (the device's max) means no return.
+    """
+    b = base or SlamConfig()
+    return dataclasses.replace(
+        b,
+        mode=SlamMode.LOCALIZE,
+        lidar=dataclasses.replace(b.lidar, theta_sign=1.0, timing=RayTiming.NONE, min_range_m=0.05,
+                                  max_range_m=81.0, sensor_x_m=0.25, min_valid_rays=10),
+        # 10 cm cells and a rougher map (hand-made probabilities): a wider endpoint spread.
+        sensor=dataclasses.replace(b.sensor, sigma_hit_m=0.1, max_dist_m=0.5),
+        mapping=dataclasses.replace(b.mapping, meters_per_cell=0.1, max_range_m=20.0),
+    )

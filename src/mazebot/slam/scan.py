@@ -1,0 +1,278 @@
+"""Lidar scans: cleaning raw rays and the moving-scan deskew.
+
+A raw scan (``lidar_t``: ``ranges`` m, ``thetas`` rad, ``times`` µs, ``utime`` µs) is cleaned by
+:func:`clean_scan` into a :class:`CleanScan`: invalid rays (NaN, inf, negative, zero = no return, shorter
+than the lidar's minimum, longer than its maximum, non-finite angles) are dropped and counted in
+:class:`ScanStats`; rays are sorted by angle; each ray gets a measurement time. Whole scans are skipped
+(and counted) when empty, with too few valid rays, or stamped at or before the previous scan.
+
+**Ray times.** What the shared 2017 MBot logs show: ``times[]`` are not real, they step by 1 µs from
+``utime + ~10 µs`` (the driver stamps them in a loop after reading a whole revolution), while a
+revolution takes 72 ms (drive_square, ~293 rays) or 203 ms (2017-12-08, ~209 rays). Under
+:attr:`RayTiming.AUTO` per-ray times are used only when they span a real fraction of the scan period
+(the simulator's and the current MBot driver's do: spread over the revolution, increasing with the
+index); otherwise the revolution is taken as uniform over one period **ending at utime**, with the rays
+measured **in array order**. Array order, not the angle: drive_square lists rays by increasing theta,
+2017-12-08 by decreasing theta, and mapping 2017-12-08 with its TRUE_POSE gives a clearly sharper map
+with array-order timing (946 occupied cells, mean per-beam log-likelihood -0.29) than with
+increasing-angle timing (1088, -0.39) or no deskew (1112, -0.46); in drive_square the two orders agree.
+
+**Deskew.** :func:`deskew` expresses every ray in the robot frame at the scan's reference time (its
+``utime``): the sensor pose at each ray's time is ``odom(t_ref)⁻¹ ⊕ odom(t_ray) ⊕ T_robot_lidar``, with
+odometry interpolated between samples (:class:`~mazebot.slam.poses.PoseBuffer`). The result,
+:class:`LocalScan`, holds each ray's origin and endpoint in that frame, so a particle at pose p sees the
+scan as ``p ⊕ endpoints`` — the per-ray motion is applied once per scan, not once per particle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..geometry import compose, relative
+from .config import LidarConfig, RayTiming
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(slots=True)
+class ScanStats:
+    """Counters of what cleaning dropped (rays) and skipped (scans). All counts, cumulative."""
+
+    scans_in: int = 0
+    scans_used: int = 0
+    skipped_empty: int = 0
+    skipped_few_rays: int = 0
+    skipped_backwards_time: int = 0
+    skipped_no_odometry: int = 0
+    ray_count_changes: int = 0
+    unordered_scans: int = 0
+    uniform_timing_scans: int = 0
+    rays_in: int = 0
+    rays_used: int = 0
+    rays_nan: int = 0
+    rays_inf: int = 0
+    rays_negative: int = 0
+    rays_zero: int = 0
+    rays_short: int = 0
+    rays_long: int = 0
+    rays_bad_theta: int = 0
+    _last_count: int = field(default=-1, repr=False)
+    _last_t_s: float = field(default=-math.inf, repr=False)
+
+    def as_dict(self) -> dict[str, int]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if not f.name.startswith("_")}
+
+    @property
+    def scans_skipped(self) -> int:
+        return self.skipped_empty + self.skipped_few_rays + self.skipped_backwards_time + self.skipped_no_odometry
+
+    @property
+    def rays_dropped(self) -> int:
+        return self.rays_in - self.rays_used
+
+
+@dataclass(frozen=True, slots=True)
+class CleanScan:
+    """A cleaned scan. Arrays have shape (n,), sorted by ``angles_rad``.
+
+    Attributes:
+        t_s: reference time (seconds), the scan's ``utime``: the pose estimated for this scan is the
+            robot's pose at this time.
+        ranges_m: ray lengths (metres). No-return rays kept for clearing have the clearing length.
+        angles_rad: ray directions in the *sensor* frame, counter-clockwise.
+        times_s: each ray's measurement time (seconds, same clock as ``t_s``).
+        hit: False for no-return rays kept only for clearing free space.
+    """
+
+    t_s: float
+    ranges_m: FloatArray
+    angles_rad: FloatArray
+    times_s: FloatArray
+    hit: NDArray[np.bool_]
+
+    @property
+    def n(self) -> int:
+        return int(self.ranges_m.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class LocalScan:
+    """A deskewed scan in the robot frame at ``t_s``: origins and endpoints of each ray (n, 2), metres."""
+
+    t_s: float
+    origins: FloatArray
+    ends: FloatArray
+    hit: NDArray[np.bool_]
+
+    @property
+    def n(self) -> int:
+        return int(self.ends.shape[0])
+
+    def hit_points(self) -> FloatArray:
+        """Endpoints of the rays that returned, (m, 2)."""
+        return np.ascontiguousarray(self.ends[self.hit])
+
+
+def _times_are_real(times_us: NDArray[np.int64], period_s: float, cfg: LidarConfig) -> bool:
+    if times_us.size < 2:
+        return False
+    span_s = float(times_us.max() - times_us.min()) * 1e-6
+    return span_s >= cfg.real_times_min_fraction * period_s
+
+
+def clean_scan(ranges: ArrayLike, thetas: ArrayLike, times_us: ArrayLike | None, utime: int,
+               cfg: LidarConfig, stats: ScanStats, period_s: float | None = None) -> CleanScan | None:
+    """Clean one raw scan; ``None`` when the whole scan is skipped (counted in ``stats``).
+
+    Args:
+        ranges: raw ranges (n,), metres; 0 means no return.
+        thetas: raw angles (n,), radians, in the lidar's own sense (see :class:`LidarConfig`).
+        times_us: per-ray times (n,), µs, or None.
+        utime: the scan's timestamp, µs (the end of the revolution for the MBot's driver).
+        cfg: lidar configuration.
+        stats: counters, updated in place.
+        period_s: the scan period (seconds) for uniform timing; ``cfg`` or its default when None.
+
+    Returns:
+        The cleaned scan, or None if it was skipped.
+    """
+    stats.scans_in += 1
+    r = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    th = np.asarray(thetas, dtype=np.float64).reshape(-1)
+    n_raw = r.shape[0]
+    t_s = float(utime) * 1e-6
+    if not math.isfinite(t_s) or t_s <= stats._last_t_s:
+        stats.skipped_backwards_time += 1
+        return None
+    if th.shape[0] != n_raw:
+        # A malformed message: ranges and thetas disagree. Use the common prefix, count it as bad theta.
+        m = min(n_raw, th.shape[0])
+        stats.rays_bad_theta += abs(n_raw - th.shape[0])
+        r, th = r[:m], th[:m]
+        n_raw = m
+    if stats._last_count >= 0 and n_raw != stats._last_count:
+        stats.ray_count_changes += 1
+    stats._last_count = n_raw
+    stats.rays_in += n_raw
+    if n_raw == 0:
+        stats.skipped_empty += 1
+        return None
+
+    nan = np.isnan(r)
+    inf = np.isinf(r)
+    finite = ~(nan | inf)
+    neg = finite & (r < 0)
+    zero = finite & (r == 0)
+    short = finite & (r > 0) & (r < cfg.min_range_m)
+    long_ = finite & (r > cfg.max_range_m)
+    bad_th = ~np.isfinite(th)
+    ok = finite & (r >= cfg.min_range_m) & (r <= cfg.max_range_m) & ~bad_th
+    stats.rays_nan += int(nan.sum())
+    stats.rays_inf += int(inf.sum())
+    stats.rays_negative += int(neg.sum())
+    stats.rays_zero += int(zero.sum())
+    stats.rays_short += int(short.sum())
+    stats.rays_long += int(long_.sum())
+    stats.rays_bad_theta += int((bad_th & finite & (r >= cfg.min_range_m) & (r <= cfg.max_range_m)).sum())
+
+    clear = np.zeros(n_raw, dtype=bool)
+    if cfg.no_return_clear_m > 0:
+        # No return (0, inf or beyond max range): free space at least up to the clearing length.
+        clear = (zero | (inf & (r > 0)) | long_) & ~bad_th
+    n_ok = int(ok.sum())
+    if n_ok < cfg.min_valid_rays:
+        if n_ok == 0:
+            stats.skipped_empty += 1
+        else:
+            stats.skipped_few_rays += 1
+        return None
+
+    period = cfg.scan_period_s or period_s or cfg.default_period_s
+    times = None if times_us is None else np.asarray(times_us, dtype=np.int64).reshape(-1)
+    if times is not None and times.shape[0] != th.shape[0]:
+        times = None
+    use_real = (
+        times is not None
+        and cfg.timing in (RayTiming.AUTO, RayTiming.PER_RAY)
+        and (cfg.timing is RayTiming.PER_RAY or _times_are_real(times, period, cfg))
+    )
+    keep = ok | clear
+    th_k = th[keep]
+    if use_real:
+        assert times is not None
+        ray_t = times[keep].astype(np.float64) * 1e-6
+    elif cfg.timing is RayTiming.NONE:
+        ray_t = np.full(th_k.shape, t_s)
+    else:
+        stats.uniform_timing_scans += 1
+        # Rays in array order over one revolution ending at utime (see the module docstring).
+        k = np.flatnonzero(keep).astype(np.float64)
+        ray_t = t_s - period * (1.0 - (k + 1.0) / n_raw)
+    angles = cfg.theta_sign * th_k
+    rng = r[keep].copy()
+    hit = ok[keep]
+    if not hit.all():
+        rng[~hit] = cfg.no_return_clear_m
+    order = np.argsort(angles, kind="stable")
+    if not (np.all(np.diff(th_k) >= 0) or np.all(np.diff(th_k) <= 0)):
+        stats.unordered_scans += 1
+    stats._last_t_s = t_s
+    stats.scans_used += 1
+    stats.rays_used += n_ok
+    return CleanScan(
+        t_s=t_s,
+        ranges_m=np.ascontiguousarray(rng[order]),
+        angles_rad=np.ascontiguousarray(angles[order]),
+        times_s=np.ascontiguousarray(ray_t[order]),
+        hit=np.ascontiguousarray(hit[order]),
+    )
+
+
+def sensor_pose(cfg: LidarConfig) -> FloatArray:
+    """``T_robot_lidar`` as a pose (3,)."""
+    return np.array([cfg.sensor_x_m, cfg.sensor_y_m, cfg.sensor_theta_rad], dtype=np.float64)
+
+
+def deskew(scan: CleanScan, odom_ref: ArrayLike, odom_rays: ArrayLike | None, cfg: LidarConfig) -> LocalScan:
+    """Rays of ``scan`` in the robot frame at ``scan.t_s``.
+
+    Args:
+        scan: a cleaned scan.
+        odom_ref: the odometry pose (3,) at ``scan.t_s``.
+        odom_rays: odometry poses (n, 3) at ``scan.times_s``, or None for a motionless scan.
+        cfg: lidar configuration (its mounting pose).
+
+    Returns:
+        The scan's ray origins and endpoints (n, 2) in the robot frame at ``t_s``.
+    """
+    t_rl = sensor_pose(cfg)
+    if odom_rays is None:
+        rel = np.broadcast_to(t_rl, (scan.n, 3))
+    else:
+        rel = compose(relative(np.asarray(odom_ref, dtype=np.float64), np.asarray(odom_rays)), t_rl)
+    c = np.cos(rel[:, 2] + scan.angles_rad)
+    s = np.sin(rel[:, 2] + scan.angles_rad)
+    origins = np.ascontiguousarray(rel[:, :2])
+    ends = np.empty_like(origins)
+    ends[:, 0] = rel[:, 0] + scan.ranges_m * c
+    ends[:, 1] = rel[:, 1] + scan.ranges_m * s
+    return LocalScan(scan.t_s, origins, ends, scan.hit)
+
+
+def local_scan_from_points(t_s: float, ends: ArrayLike, origin: ArrayLike = (0.0, 0.0)) -> LocalScan:
+    """A :class:`LocalScan` of hit endpoints (n, 2) seen from one origin (tests, known-pose mapping)."""
+    e = np.ascontiguousarray(np.asarray(ends, dtype=np.float64).reshape(-1, 2))
+    o = np.ascontiguousarray(np.broadcast_to(np.asarray(origin, dtype=np.float64), e.shape)).copy()
+    return LocalScan(float(t_s), o, e, np.ones(e.shape[0], dtype=bool))
+
+
+def subsample_indices(n: int, k: int) -> NDArray[np.int64]:
+    """``min(n, k)`` indices spread evenly over ``range(n)`` (beam subsampling)."""
+    if n <= k:
+        return np.arange(n, dtype=np.int64)
+    return np.unique(np.floor(np.arange(k) * (n / k)).astype(np.int64))

@@ -1,0 +1,134 @@
+"""Mapping: the ray-tracing kernel against a plain-Python twin, hand-drawn rays, grid growth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mazebot.grid import LOG_ODDS_MAX, LOG_ODDS_MIN, GridSpec, OccupancyGrid
+from mazebot.slam.config import MappingConfig
+from mazebot.slam.mapping import centered_spec, grown_spec, regrid, trace_rays
+
+
+def twin_trace(cells, spec, pose, origins, ends, hit, hit_odds, miss_odds, max_range):
+    """Plain-Python reference: Bresenham from each ray's origin cell, pass -miss, endpoint +hit, clamped."""
+    cells = cells.astype(np.int64).copy()
+    h, w = cells.shape
+    px, py, pth = pose
+    c, s = math.cos(pth), math.sin(pth)
+    became, freed = [], []
+    for (ox, oy), (ex, ey), is_hit in zip(origins, ends, hit, strict=True):
+        rng = math.hypot(ex - ox, ey - oy)
+        if rng > max_range:
+            f = max_range / rng
+            ex, ey = ox + (ex - ox) * f, oy + (ey - oy) * f
+            is_hit = False
+        wo = (px + c * ox - s * oy, py + s * ox + c * oy)
+        we = (px + c * ex - s * ey, py + s * ex + c * ey)
+        x0 = math.floor((wo[0] - spec.origin_x) / spec.meters_per_cell)
+        y0 = math.floor((wo[1] - spec.origin_y) / spec.meters_per_cell)
+        x1 = math.floor((we[0] - spec.origin_x) / spec.meters_per_cell)
+        y1 = math.floor((we[1] - spec.origin_y) / spec.meters_per_cell)
+        line = []
+        dx, dy = abs(x1 - x0), -abs(y1 - y0)
+        sx, sy = (1 if x0 < x1 else -1), (1 if y0 < y1 else -1)
+        err, x, y = dx + dy, x0, y0
+        while True:
+            line.append((x, y))
+            if (x, y) == (x1, y1):
+                break
+            e2 = 2 * err
+            if e2 >= dy:
+                err += dy
+                x += sx
+            if e2 <= dx:
+                err += dx
+                y += sy
+        for k, (x, y) in enumerate(line):
+            if 0 <= x < w and 0 <= y < h:
+                old = cells[y, x]
+                new = old + hit_odds if (k == len(line) - 1 and is_hit) else old - miss_odds
+                new = min(LOG_ODDS_MAX, max(LOG_ODDS_MIN, new))
+                cells[y, x] = new
+                if new > 0 >= old:
+                    became.append((x, y))
+                elif old > 0 >= new:
+                    freed.append((x, y))
+    return cells.astype(np.int8), became, freed
+
+
+SPEC = GridSpec(-1.0, -0.5, 0.1, 20, 12)
+coord = st.floats(-1.6, 1.6, allow_nan=False)
+# Poses exactly on cell borders are common (multiples of the 0.1 m cell); include them.
+border = st.integers(-12, 12).map(lambda k: k * 0.1)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    pose=st.tuples(st.one_of(coord, border), st.one_of(coord, border), st.floats(-math.pi, math.pi)),
+    rays=st.lists(st.tuples(coord, coord, coord, coord, st.booleans()), min_size=0, max_size=25),
+    start=st.integers(-128, 127),
+    max_range=st.sampled_from([0.3, 1.0, 5.0]),
+)
+def test_kernel_matches_twin(pose, rays, start, max_range):
+    cells = np.full(SPEC.shape, start, dtype=np.int8)
+    o = np.array([[r[0], r[1]] for r in rays], dtype=np.float64).reshape(-1, 2)
+    e = np.array([[r[2], r[3]] for r in rays], dtype=np.float64).reshape(-1, 2)
+    h = np.array([r[4] for r in rays], dtype=bool)
+    want, became, freed = twin_trace(cells, SPEC, pose, o, e, h, 3, 1, max_range)
+    up = trace_rays(cells, SPEC, pose, o, e, h, 3, 1, max_range)
+    np.testing.assert_array_equal(cells, want)
+    assert {tuple(c) for c in up.became_occupied.tolist()} == set(became)
+    if freed:
+        fx, fy = zip(*freed, strict=True)
+        assert up.freed_box == (min(fx), min(fy), max(fx), max(fy))
+    else:
+        assert up.freed_box is None
+
+
+def test_one_ray_hand_drawn():
+    spec = GridSpec(0.0, 0.0, 1.0, 6, 1)
+    cells = np.zeros(spec.shape, dtype=np.int8)
+    up = trace_rays(cells, spec, (0.5, 0.5, 0.0), [[0.0, 0.0]], [[4.0, 0.0]], [True], 3, 1, 10.0)
+    assert cells.tolist() == [[-1, -1, -1, -1, 3, 0]]
+    assert up.became_occupied.tolist() == [[4, 0]]
+    # A ray longer than max range is cut there and only clears.
+    cells[:] = 0
+    trace_rays(cells, spec, (0.5, 0.5, 0.0), [[0.0, 0.0]], [[4.0, 0.0]], [True], 3, 1, 2.0)
+    assert cells.tolist() == [[-1, -1, -1, 0, 0, 0]]
+
+
+def test_saturates_at_int8_limits():
+    spec = GridSpec(0.0, 0.0, 1.0, 3, 1)
+    cells = np.zeros(spec.shape, dtype=np.int8)
+    for _ in range(100):
+        trace_rays(cells, spec, (0.5, 0.5, 0.0), [[0.0, 0.0]], [[2.0, 0.0]], [True], 3, 2, 10.0)
+    assert cells.tolist() == [[LOG_ODDS_MIN, LOG_ODDS_MIN, LOG_ODDS_MAX]]
+
+
+def test_rays_leaving_the_grid_and_empty_scans():
+    cells = np.zeros(SPEC.shape, dtype=np.int8)
+    up = trace_rays(cells, SPEC, (0.0, 0.0, 0.0), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, bool), 3, 1, 5.0)
+    assert up.rays == 0 and not cells.any()
+    trace_rays(cells, SPEC, (0.0, 0.0, 0.0), [[0.0, 0.0]], [[50.0, 0.0]], [True], 3, 1, 100.0)
+    assert (cells[5, 10:] == -1).all() and cells.max() == 0  # the hit lies off the grid
+    # Non-finite rays are dropped; a non-finite pose is refused.
+    trace_rays(cells, SPEC, (0.0, 0.0, 0.0), [[0.0, 0.0]], [[np.nan, 0.0]], [True], 3, 1, 5.0)
+    with pytest.raises(ValueError, match="finite"):
+        trace_rays(cells, SPEC, (np.nan, 0.0, 0.0), [[0.0, 0.0]], [[1.0, 0.0]], [True], 3, 1, 5.0)
+
+
+def test_grow_keeps_cells_aligned():
+    g = OccupancyGrid.empty(centered_spec(MappingConfig(width_m=2.0, height_m=2.0)))
+    g.cells[3, 7] = 42
+    assert grown_spec(g.spec, -0.5, 0.5, -0.5, 0.5, 1.0) is None
+    spec = grown_spec(g.spec, -3.2, 0.5, -0.5, 2.7, 1.0)
+    assert spec is not None and spec.extent[0] <= -3.2 and spec.extent[3] > 2.7
+    big = regrid(g, spec)
+    x, y = g.spec.cell_to_world_scalar(7, 3)
+    assert big.value_at(x, y) == 42
+    assert int(np.count_nonzero(big.cells)) == 1
