@@ -118,7 +118,7 @@ def twin_endpoint(particles, origins, pts, cells, spec, occ_min, log_floor):
         acc = 0.0
         for (ox, oy), (ex, ey) in zip(origins, pts, strict=True):
             d = np.array([ex - ox, ey - oy])
-            n = np.hypot(*d)
+            n = math.sqrt(d[0] * d[0] + d[1] * d[1])  # as the kernel: a 1e-183 m ray has length 0 there
             d = d / n * spec.meters_per_cell if n > 0 else d
             score = 0.0
             for k, f in ((0, 0.0), (1, -1.0), (2, 1.0)):

@@ -104,12 +104,17 @@ class MappingConfig:
     height_m: float = 10.0
     grow: bool = True  # enlarge the grid when a ray ends outside it (unknown arenas, building data sets)
     grow_step_m: float = 5.0  # enlarge by whole steps, to reallocate rarely
+    # Hits are marked this many cells behind the measured endpoint (see mapping.extend_hits): half a cell
+    # puts a surface lying on a cell border into the cell behind it. 0 gives botlab's raw-endpoint rule.
+    hit_offset_cells: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0 < self.hit_odds <= 127 or not 0 <= self.miss_odds <= 127:
             raise ConfigError(f"hit/miss odds must lie in 1..127 / 0..127, got {self.hit_odds}, {self.miss_odds}")
         if not self.max_range_m > 0 or not self.meters_per_cell > 0:
             raise ConfigError("mapping max_range_m and meters_per_cell must be positive")
+        if not 0.0 <= self.hit_offset_cells <= 1.0:
+            raise ConfigError(f"mapping hit_offset_cells must lie in [0, 1], got {self.hit_offset_cells}")
         if not (self.width_m > 0 and self.height_m > 0 and self.grow_step_m > 0):
             raise ConfigError("map size and grow step must be positive")
 

@@ -32,7 +32,7 @@ from ..geometry import compose, relative, wrap_angle
 from ..grid import OccupancyGrid
 from . import action_model
 from .config import SensorModelKind, SlamConfig, SlamMode
-from .mapping import centered_spec, grown_spec, regrid, update_map
+from .mapping import centered_spec, extend_hits, grown_spec, regrid, update_map
 from .particle_filter import (
     effective_sample_size,
     low_variance_resample,
@@ -234,9 +234,14 @@ class Slam:
         seconds["field"] += time.perf_counter() - t1
 
     def _beams(self, scan: LocalScan, k: int) -> tuple[FloatArray, FloatArray]:
+        """Subsampled returned beams, endpoints moved as the mapping moves its hits (``extend_hits``), so
+        that a beam is scored against the cell the map would mark for it."""
         hit = np.flatnonzero(scan.hit)
         idx = hit[subsample_indices(hit.size, k)]
-        return np.ascontiguousarray(scan.origins[idx]), np.ascontiguousarray(scan.ends[idx])
+        o = np.ascontiguousarray(scan.origins[idx])
+        offset = self.cfg.mapping.hit_offset_cells * self.cfg.mapping.meters_per_cell
+        e = extend_hits(o, scan.ends[idx], np.ones(idx.size, dtype=np.bool_), offset)
+        return o, np.ascontiguousarray(e)
 
     def update(self, odom_pose: ArrayLike, scan: LocalScan) -> UpdateResult:
         """Process one scan.

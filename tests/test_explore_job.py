@@ -1,0 +1,143 @@
+"""The main job end to end: a small maze explored, FAILED when walled in, artifacts that survive SIGKILL,
+a clean Ctrl-C, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mazebot.cli import main
+from mazebot.geometry import Pose2D
+from mazebot.grid import GridSpec, OccupancyGrid
+from mazebot.io.lcmlog import LogReader
+from mazebot.io.mapfile import read_map
+from mazebot.mission import ExploreConfig, run_explore
+from mazebot.sim.world import World
+
+SUMMARY_KEYS = {"final_state", "returned_home", "home_error_m", "escaped", "coverage", "map_accuracy",
+                "collisions", "sim_time_s", "wall_time_s", "realtime_factor", "distance_m", "slam_ate_m"}
+
+
+def test_small_maze_is_explored_and_the_robot_returns_home(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    rc = main(["explore", "--maze", "3", "--size", "3x3", "--out", str(out), "--quiet", "--max-sim-s", "400"])
+    s = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(s)
+    assert rc == 0, s["reason"]
+    assert s["final_state"] == "COMPLETED_EXPLORATION"
+    assert s["returned_home"] is True
+    assert s["home_error_m"] < 0.05
+    assert s["collisions"] == 0
+    assert s["coverage"] > 0.95
+    assert s["map_accuracy"] > 0.98
+    assert s["slam_ate_m"] < 0.03
+    assert s["distance_m"] > 2.0
+    assert "COMPLETED_EXPLORATION" in capsys.readouterr().out
+    chans = {e.channel for e in LogReader(out / "run.log")}
+    assert {"TRUE_POSE", "LIDAR", "MBOT_ENCODERS", "MBOT_ODOMETRY", "SLAM_POSE", "SLAM_MAP", "CONTROLLER_PATH",
+            "MSG_CONFIRM", "EXPLORATION_STATUS", "MBOT_VEL_CMD"} <= chans
+    grid = read_map(out / "map.map")
+    assert grid.counts()["free"] > 500
+    assert (out / "map.png").stat().st_size > 10_000
+
+
+def _walled_in_world() -> World:
+    """A 0.4 m x 0.4 m closed box: nothing to explore, nowhere to go."""
+    spec = GridSpec(-0.5, -0.5, 0.05, 20, 20)
+    cells = np.full(spec.shape, -50, dtype=np.int8)
+    cells[:, :] = 100
+    cells[6:14, 6:14] = -50
+    return World(OccupancyGrid(spec, cells), Pose2D(0.0, 0.0, 0.0), "box")
+
+
+def test_walled_in_robot_ends_failed(tmp_path: Path) -> None:
+    s, code = run_explore(ExploreConfig(world=_walled_in_world(), out_dir=tmp_path, max_sim_s=120.0,
+                                        progress=False))
+    assert code == 1
+    assert s["final_state"] == "FAILED_EXPLORATION"
+    assert s["reason"]
+    assert s["collisions"] == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["final_state"] == "FAILED_EXPLORATION"
+
+
+def test_watchdog_ends_a_run_that_cannot_finish(tmp_path: Path) -> None:
+    rc = main(["explore", "--maze", "2", "--size", "4x4", "--out", str(tmp_path), "--quiet", "--max-sim-s", "8"])
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert rc == 1
+    assert s["final_state"] == "FAILED_EXPLORATION"
+    assert s["reason"].startswith("watchdog")
+    assert 8.0 <= s["sim_time_s"] < 9.0
+
+
+def _start(out: Path) -> subprocess.Popen[bytes]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "mazebot", "explore", "--maze", "5", "--size", "6x6", "--out",
+                             str(out), "--quiet", "--max-sim-s", "600"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+
+
+def _wait_for(path: Path, proc: subprocess.Popen[bytes], timeout_s: float = 120.0) -> None:
+    t0 = time.monotonic()
+    while not path.exists():
+        assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+        assert time.monotonic() - t0 < timeout_s, f"{path} did not appear"
+        time.sleep(0.1)
+
+
+def test_sigkill_mid_run_loses_nothing_written(tmp_path: Path) -> None:
+    proc = _start(tmp_path)
+    _wait_for(tmp_path / "summary.json", proc)
+    time.sleep(1.5)
+    proc.kill()
+    proc.wait(timeout=30)
+    r = LogReader(tmp_path / "run.log")
+    events = list(r)
+    assert len(events) > 1000
+    assert all(e.msg is not None for e in events)
+    s = json.loads((tmp_path / "summary.json").read_text())  # whole, not half-written
+    assert s["in_progress"] is True
+    read_map(tmp_path / "map.map")
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp") and not p.name.startswith(".")]
+    assert leftovers == []
+
+
+def test_ctrl_c_ends_cleanly_with_summary(tmp_path: Path) -> None:
+    proc = _start(tmp_path)
+    _wait_for(tmp_path / "summary.json", proc)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert b"Traceback" not in err
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["interrupted"] is True
+    assert s["in_progress"] is False
+    assert s["final_state"] == "FAILED_EXPLORATION"
+    assert list(LogReader(tmp_path / "run.log"))
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--world", "nope.map"], "nope.map: no such file"),
+        (["--maze", "1", "--world", "x.map"], "exactly one of --maze SEED or --world FILE"),
+        (["--maze", "1", "--particles", "-5"], "--particles: must be positive"),
+        (["--maze", "1", "--lidar-dropout", "2"], "--lidar-dropout: must lie in"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(tmp_path: Path, args: list[str], match: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "mazebot", "explore", *args, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert match in err
