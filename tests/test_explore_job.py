@@ -31,7 +31,7 @@ def test_small_maze_is_explored_and_the_robot_returns_home(tmp_path: Path,
     out = tmp_path / "run"
     rc = main(["explore", "--maze", "3", "--size", "3x3", "--out", str(out), "--quiet", "--max-sim-s", "400"])
     s = json.loads((out / "summary.json").read_text())
-    assert SUMMARY_KEYS <= set(s)
+    assert set(s) >= SUMMARY_KEYS
     assert rc == 0, s["reason"]
     assert s["final_state"] == "COMPLETED_EXPLORATION"
     assert s["returned_home"] is True
