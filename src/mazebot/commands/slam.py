@@ -637,5 +637,8 @@ def cmd_slam(args: argparse.Namespace) -> int:
         line += f", converged at update {loc.get('converged_at_update')}"
     print(line)
     print(f"  -> {Path(args.out) / 'summary.json'}")
+    damage = s["input"].get("damage")
+    if damage:
+        print(f"mazebot: warning: {damage}; every whole event before it was used", file=sys.stderr)
     return 0
 
