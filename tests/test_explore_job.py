@@ -141,3 +141,33 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path, args: list[str], match: st
     err = proc.stderr.strip()
     assert len(err.splitlines()) == 1, err
     assert match in err
+
+
+def test_live_viewer_on_the_explore_job_gets_frontiers_target_and_numbers(tmp_path: Path) -> None:
+    import urllib.request
+
+    from mazebot.mission import Mission
+    from mazebot.sim.maze import MazeConfig, generate_maze
+    from mazebot.sim.world import world_from_maze
+
+    world = world_from_maze(generate_maze(MazeConfig(4, 4), np.random.default_rng(2)), seed=2)
+    m = Mission(ExploreConfig(world=world, out_dir=tmp_path, view=True, port=0, progress=False))
+    try:
+        m.loop.run_until(6.0)
+        m._tick(6.0)
+        state, server, _ = m.viewer
+        assert server.url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(server.url, timeout=10) as r:
+            assert b"<canvas" in r.read()
+        f = state.frame()
+        assert "map" in f
+        fr = f["frontiers"]
+        x0, x1, y0, y1 = world.grid.spec.extent
+        tx, ty = fr["target"]
+        assert x0 <= tx <= x1 and y0 <= ty <= y1  # metres on the map, not cell indices
+        assert m.exploration.explorer.target is not None
+        assert (tx, ty) == pytest.approx((m.exploration.explorer.target.x, m.exploration.explorer.target.y),
+                                         abs=1e-3)
+        assert 0.0 < f["numbers"]["coverage"] <= 1.0
+    finally:
+        m.close()

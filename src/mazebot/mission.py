@@ -309,9 +309,11 @@ class Mission:
     def _feed_viewer(self) -> None:
         state = self.viewer[0]
         ex = self.exploration.explorer
-        cells = [np.asarray(f.cells) for f in ex.frontiers]
+        spec = None if ex.grid is None else ex.grid.spec
+        fronts = [] if spec is None else [np.column_stack(spec.cell_to_world(f.cells[:, 0], f.cells[:, 1]))
+                                          for f in ex.frontiers]
         target = None if ex.target is None else (ex.target.x, ex.target.y)
-        state.update_frontiers(cells, target, units="cell")
+        state.update_frontiers(fronts, target)  # metres, both
         grid = self.slam_grid()
         nums: dict[str, Any] = {"sim_time_s": self.ctx.clock.now_s(), "pf_update_ms": self.slam.mean_update_ms()}
         if grid is not None:
