@@ -580,6 +580,12 @@ class Explorer:
     def _achieved_nothing(self) -> bool:
         return not self.targets_visited and self._max_travel_m < self.config.min_travel_m
 
+    @staticmethod
+    def _room_to_move_m(lengths: NDArray[np.float64]) -> float:
+        """The longest safe path from the robot (metres): 0 when it cannot move at all."""
+        finite = lengths[np.isfinite(lengths)]
+        return float(finite.max()) if finite.size else 0.0
+
     # ------------------------------------------------------------------ states
 
     def _map_shows_the_robot(self) -> bool:
@@ -664,7 +670,9 @@ class Explorer:
                 self.exit_goal = ev.exit
                 self.reason = f"{why}: escaping"
                 return ExplorationStatus.COMPLETE, ExplorationState.ESCAPING
-            if self._achieved_nothing():
+            if self._achieved_nothing() and self._room_to_move_m(ev.lengths) < cfg.min_travel_m:
+                # Walled in: nothing explored and nowhere to go. A room seen whole from the start (no
+                # frontier, but safe space to move in) is explored, not failed.
                 self.reason = f"walled in: {why}, and the robot never got anywhere"
                 return ExplorationStatus.FAILED, ExplorationState.FAILED_EXPLORATION
             self.reason = f"{why}: returning home"
