@@ -231,7 +231,7 @@ class Mission:
         c = SimConfig()
         f = self.config.faults
         if f.lidar_dropout:
-            c = replace(c, lidar=replace(c.lidar, dropout=min(0.99, c.lidar.dropout + f.lidar_dropout)))
+            c = replace(c, lidar=replace(c.lidar, dropout_prob=min(0.99, c.lidar.dropout_prob + f.lidar_dropout)))
         if f.slip_std:
             c = replace(c, body=replace(c.body, slip_std=f.slip_std))
         if f.gyro_bias_rad_s is not None:
