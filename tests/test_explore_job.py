@@ -171,3 +171,26 @@ def test_live_viewer_on_the_explore_job_gets_frontiers_target_and_numbers(tmp_pa
         assert 0.0 < f["numbers"]["coverage"] <= 1.0
     finally:
         m.close()
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [["--lidar-dropout", "0.3"], ["--msg-loss", "0.1"], ["--slip", "0.05"], ["--gyro-bias", "0.05"],
+     ["--kidnap-at", "10"]],
+    ids=["lidar-dropout", "msg-loss", "slip", "gyro-bias", "kidnap"],
+)
+def test_faults_end_completed_or_failed_with_a_reason(tmp_path: Path, flags: list[str]) -> None:
+    rc = main(["explore", "--maze", "3", "--size", "3x3", "--out", str(tmp_path), "--quiet", "--max-sim-s", "300",
+               *flags])
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["final_state"] in ("COMPLETED_EXPLORATION", "FAILED_EXPLORATION")
+    assert (rc == 0) == (s["final_state"] == "COMPLETED_EXPLORATION")
+    if rc:
+        assert s["reason"]
+    assert not s["reason"].startswith("watchdog")  # never hangs
+    assert s["in_progress"] is False
+    key = {"--lidar-dropout": "lidar_dropout", "--msg-loss": "msg_loss", "--slip": "slip_std",
+           "--gyro-bias": "gyro_bias_rad_s", "--kidnap-at": "kidnap_at_s"}[flags[0]]
+    assert s["faults"][key] == pytest.approx(float(flags[1]))
+    if flags[0] != "--kidnap-at":  # a teleport may land the robot against a wall; lost messages must not
+        assert s["collisions"] == 0
