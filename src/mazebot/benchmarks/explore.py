@@ -128,19 +128,25 @@ def verdict(results: list[dict[str, Any]], escape: bool) -> str:
     def count(pred: Any) -> int:
         return sum(1 for r in results if pred(r))
 
+    def at_most(key: str, limit: float) -> Any:
+        return lambda r: r.get(key) is not None and r[key] <= limit
+
+    def at_least(key: str, limit: float) -> Any:
+        return lambda r: r.get(key) is not None and r[key] >= limit
+
     if escape:
         exits = [r for r in results if (r.get("maze") or {}).get("exit")]
         lines.append(f"escaped: {count(lambda r: r.get('escaped'))}/{len(exits)} mazes with an exit")
     else:
         lines.append(f"home error <= {TARGETS['home_error_m']} m: "
-                     f"{count(lambda r: (r.get('home_error_m') or 9) <= TARGETS['home_error_m'])}/{len(results)}")
+                     f"{count(at_most('home_error_m', TARGETS['home_error_m']))}/{len(results)}")
     lines.append(f"0 collisions: {count(lambda r: r.get('collisions') == 0)}/{len(results)}")
     lines.append(f"coverage >= {TARGETS['coverage']}: "
-                 f"{count(lambda r: (r.get('coverage') or 0) >= TARGETS['coverage'])}/{len(results)}")
+                 f"{count(at_least('coverage', TARGETS['coverage']))}/{len(results)}")
     lines.append(f"map accuracy >= {TARGETS['map_accuracy']}: "
-                 f"{count(lambda r: (r.get('map_accuracy') or 0) >= TARGETS['map_accuracy'])}/{len(results)}")
+                 f"{count(at_least('map_accuracy', TARGETS['map_accuracy']))}/{len(results)}")
     lines.append(f"x real time >= {TARGETS['realtime_factor']:g}: "
-                 f"{count(lambda r: (r.get('realtime_factor') or 0) >= TARGETS['realtime_factor'])}/{len(results)}")
+                 f"{count(at_least('realtime_factor', TARGETS['realtime_factor']))}/{len(results)}")
     return "\n".join(lines)
 
 
