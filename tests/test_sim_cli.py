@@ -20,7 +20,7 @@ def test_maze_command_writes_map_sidecar_and_png(tmp_path: Path, capsys: pytest.
     line = capsys.readouterr().out.strip()
     assert "\n" not in line and "5x4 maze" in line and "seed 3" in line
     g = read_map(out)
-    assert (g.spec.width, g.spec.height) == (5 * 10 + 2 + 2 * 10, 4 * 10 + 2 + 2 * 10)
+    assert (g.spec.width, g.spec.height) == (5 * 10 + 2 + 2 * 10 + 2 * 2, 4 * 10 + 2 + 2 * 10 + 2 * 2)  # + room wall
     side = json.loads((tmp_path / "m.json").read_text())
     assert side["maze"]["seed"] == 3 and side["maze"]["exit_side"] in ("west", "east", "south", "north")
     assert side["start"] == [0.25, 0.25, pytest.approx(side["start"][2])]

@@ -60,6 +60,15 @@ def test_grid_layout_of_a_2x1_maze() -> None:
     assert g.spec.cell_to_world_scalar(0, 0)[0] == pytest.approx(-0.025)
 
 
+def test_a_margin_is_closed_by_the_rooms_wall() -> None:
+    m = generate_maze(MazeConfig(3, 2, exit=True), np.random.default_rng(1))
+    occ = m.grid.cells > 0
+    assert occ[:2].all() and occ[-2:].all() and occ[:, :2].all() and occ[:, -2:].all()  # the room's wall
+    assert not occ[2:12, 2:-2].any()  # the 0.5 m margin south of the maze is free
+    x0, _, y0, _ = m.grid.spec.extent
+    assert (x0, y0) == (pytest.approx(-0.65), pytest.approx(-0.65))  # 0.1 m wall + 0.5 m margin + half a wall
+
+
 def test_walls_are_at_least_two_cells_thick() -> None:
     m = generate_maze(MazeConfig(7, 5, loops=0.5, exit=True), np.random.default_rng(3))
     occ = m.grid.cells > 0

@@ -48,7 +48,8 @@ class MazeConfig:
         wall_cells: wall thickness in grid cells, >= 2 (the issue: walls at least 2 cells thick).
         loops: fraction (0..1) of the walls a perfect maze keeps inside that are removed, making loops.
         exit: open a gap in the outer wall at the boundary cell farthest (by path) from the start.
-        margin_m: free space outside the outer wall, metres; None for one maze cell (``cell_m``).
+        margin_m: free space outside the outer wall, metres; None for one maze cell (``cell_m``). A margin
+            is closed by the room's wall (``wall_cells`` thick) at the grid's edge.
     """
 
     cols: int
@@ -276,6 +277,12 @@ def _draw(config: MazeConfig, open_east: NDArray[np.bool_], open_north: NDArray[
         for c in range(cols):
             if closed_horizontal(j, c):
                 cells[line(j):line(j) + t, line(c):line(c + 1) + t] = WALL_LOG_ODDS
+    if m > 0:
+        # The room the maze stands in: a wall as thick as the maze's round the free margin. Without it an
+        # escaping robot's lidar would see nothing outside (rays leaving the grid return nothing), the
+        # margin would stay unknown in its map and the exit could not be told from a hole.
+        cells = np.pad(cells, t, constant_values=WALL_LOG_ODDS)
+        spec = GridSpec(spec.origin_x - t * res, spec.origin_y - t * res, res, width + 2 * t, height + 2 * t)
     return OccupancyGrid(spec, cells)
 
 
