@@ -137,3 +137,81 @@ def test_tum_round_trip(tmp_path: Path) -> None:
     assert t2 == pytest.approx(t)
     assert p2[:, :2] == pytest.approx(p[:, :2], abs=1e-6)
     assert np.angle(np.exp(1j * (p2[:, 2] - p[:, 2]))) == pytest.approx(0.0, abs=1e-6)
+
+
+# ---------------------------------------------------------------- the other parsers: CARMEN, Wean, poses, sweep
+
+_LINES = st.lists(
+    st.one_of(
+        st.text(alphabet="ODMFLASER0123456789 .-\teinfa#", max_size=60),
+        st.builds(lambda n, vals: "FLASER " + " ".join([str(n), *vals]),
+                  st.integers(-2, 6), st.lists(st.sampled_from(["1.0", "0", "-2", "nan", "x", "1e3"]), max_size=14)),
+        st.builds(lambda vals: "ODOM " + " ".join(vals), st.lists(st.sampled_from(["1.0", "0", "x"]), max_size=10)),
+        st.builds(lambda c, vals: f"{c} " + " ".join(vals), st.sampled_from(["O", "L"]),
+                  st.lists(st.sampled_from(["1.0", "25", "-3", "x", "inf"]), max_size=190)),
+    ),
+    max_size=8,
+)
+
+
+@_SETTINGS
+@given(_LINES)
+def test_carmen_reader_on_arbitrary_lines(lines: list[str]) -> None:
+    from mazebot.io.carmen import read_carmen
+
+    p = _tmp("x.log", ("\n".join(lines) + "\n").encode())
+    try:
+        read_carmen(p)
+    except InputError as e:
+        _one_line(e)
+        assert str(p) in str(e)
+
+
+@_SETTINGS
+@given(_LINES)
+def test_wean_log_reader_on_arbitrary_lines(lines: list[str]) -> None:
+    from mazebot.io.wean import read_wean_log
+
+    p = _tmp("robotdata.log", ("\n".join(lines) + "\n").encode())
+    try:
+        read_wean_log(p)
+    except InputError as e:
+        _one_line(e)
+
+
+@_SETTINGS
+@given(st.text(alphabet="0123456789 .-\nx", max_size=200))
+def test_wean_map_reader_on_arbitrary_text(text: str) -> None:
+    from mazebot.io.wean import read_wean_map
+
+    p = _tmp("wean.dat", ("global_map[0]: 4 3\n" + text).encode())
+    try:
+        read_wean_map(p)
+    except InputError as e:
+        _one_line(e)
+
+
+@_SETTINGS
+@given(st.lists(st.sampled_from(["0", "1", "-5", "0.5", "2", "x", "1e2", "\n", " "]), max_size=30))
+def test_poses_reader_on_arbitrary_tokens(tokens: list[str]) -> None:
+    from mazebot.planning.course import read_poses
+
+    p = _tmp("x_poses.txt", " ".join(tokens).encode())
+    try:
+        poses = read_poses(p)
+    except InputError as e:
+        _one_line(e)
+    else:
+        assert poses is not None
+
+
+@_SETTINGS
+@given(st.text(max_size=200))
+def test_sweep_config_on_arbitrary_yaml(text: str) -> None:
+    from mazebot.sweep.config import load_config
+
+    p = _tmp("sweep.yaml", text.encode("utf-8", "replace"))
+    try:
+        load_config(p)
+    except InputError as e:
+        _one_line(e)
