@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError, file_error
+from .tokens import is_float
 
 FloatArray = NDArray[np.float64]
 
@@ -89,16 +90,9 @@ def _floats(p: Path, lineno: int, tokens: list[str], what: str) -> list[float]:
     try:
         return [float(t) for t in tokens]
     except ValueError:
-        bad = next(t for t in tokens if not _is_float(t))
+        bad = next(t for t in tokens if not is_float(t))
         raise file_error(LogFormatError, p, f"line {lineno}: {what} field {bad!r} is not a number") from None
 
-
-def _is_float(t: str) -> bool:
-    try:
-        float(t)
-    except ValueError:
-        return False
-    return True
 
 
 def read_carmen(path: str | os.PathLike[str]) -> CarmenLog:

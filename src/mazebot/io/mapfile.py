@@ -19,6 +19,7 @@ import numpy as np
 from ..errors import MapFormatError, file_error
 from ..grid import LOG_ODDS_MAX, LOG_ODDS_MIN, GridSpec, OccupancyGrid
 from .atomic import atomic_open, atomic_write_bytes, atomic_write_text
+from .tokens import is_int
 
 PathLike = str | os.PathLike[str]
 
@@ -61,20 +62,13 @@ def read_map(path: PathLike) -> OccupancyGrid:
     try:
         values = np.array(tokens, dtype=np.int64)
     except ValueError:
-        bad = next(t for t in tokens if not _is_int(t))
+        bad = next(t for t in tokens if not is_int(t))
         raise file_error(MapFormatError, p, f"cell value {bad!r} is not an integer") from None
     if values.size and (values.min() < LOG_ODDS_MIN or values.max() > LOG_ODDS_MAX):
         raise file_error(MapFormatError, p, f"cell values must lie in [{LOG_ODDS_MIN}, {LOG_ODDS_MAX}]")
     spec = GridSpec(ox, oy, mpc, width, height)
     return OccupancyGrid(spec, values.astype(np.int8).reshape(height, width))
 
-
-def _is_int(t: str) -> bool:
-    try:
-        int(t)
-    except ValueError:
-        return False
-    return True
 
 
 def format_map(grid: OccupancyGrid) -> str:

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..errors import LogFormatError, MapFormatError, file_error
 from ..grid import GridSpec, OccupancyGrid
+from .tokens import is_float
 
 FloatArray = NDArray[np.float64]
 LOG_ODDS_SCALE = 16.0  # int8 log-odds per nat: p = 0.99 -> 74, p = 0.01 -> -74
@@ -145,19 +146,12 @@ def _nums(p: Path, lineno: int, tokens: list[str]) -> list[float]:
     try:
         v = [float(t) for t in tokens]
     except ValueError:
-        bad = next(t for t in tokens if not _ok(t))
+        bad = next(t for t in tokens if not is_float(t))
         raise file_error(LogFormatError, p, f"line {lineno}: {bad!r} is not a number") from None
     if not all(math.isfinite(x) for x in v):
         raise file_error(LogFormatError, p, f"line {lineno}: a value is not finite")
     return v
 
-
-def _ok(t: str) -> bool:
-    try:
-        float(t)
-    except ValueError:
-        return False
-    return True
 
 
 def looks_like_wean_log(path: str | os.PathLike[str]) -> bool:

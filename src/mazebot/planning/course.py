@@ -38,6 +38,7 @@ from scipy import ndimage
 
 from ..errors import InputError, file_error
 from ..grid import OccupancyGrid
+from ..io.tokens import is_float
 from .astar import Planner, PlanResult
 from .config import PlannerConfig
 from .distance import BOUNDARY_SLACK, obstacle_mask
@@ -126,7 +127,7 @@ def read_poses(path: PathLike) -> PosesFile:
         try:
             sx, sy, gx, gy = (float(t) for t in chunk[:4])
         except ValueError:
-            bad = next(t for t in chunk[:4] if not _is_float(t))
+            bad = next(t for t in chunk[:4] if not is_float(t))
             raise file_error(InputError, p, f"case {i}: {bad!r} is not a number") from None
         note = ""
         if len(chunk) == 5:
@@ -145,13 +146,6 @@ def read_poses(path: PathLike) -> PosesFile:
         notes.append(f"{len(tokens) - pos} token(s) after case {count} ignored")
     return PosesFile(str(p), cases, notes)
 
-
-def _is_float(t: str) -> bool:
-    try:
-        float(t)
-    except ValueError:
-        return False
-    return True
 
 
 def disc_footprint(robot_radius_m: float, meters_per_cell: float) -> NDArray[np.bool_]:
