@@ -551,30 +551,18 @@ def section_figure4(ctx: ReportContext) -> SectionResult:
 
 
 def _slam_with_snapshots(seq: Any, cfg: Any, seed: int, step_m: float) -> dict[str, Any]:
-    """Run SLAM as :func:`mazebot.slam.offline.run` does, keeping the particle set every ``step_m`` of travel.
+    """Run :func:`mazebot.slam.offline.run`, keeping the particle set every ``step_m`` of travel.
 
-    The loop is offline.run's (same pipeline, same filter, same seed), with a look at the particles after
-    each update; the caller checks that the trajectory equals offline.run's. Beside it, a second cloud of
-    as many particles is moved by the action model alone (the same odometry steps, the filter's motion
-    threshold, no scans, its own random stream): what k1, k2 and k_rt predict without the map.
+    Beside it, a second cloud of as many particles is moved by the action model alone (the same odometry
+    steps, the filter's motion threshold, no scans, its own random stream): what k1, k2 and k_rt predict
+    without the map.
     """
-    from ..slam import action_model
-    from ..slam.pipeline import ScanPipeline
-    from ..slam.poses import PoseBuffer
-    from ..slam.slam import Slam, warmup
+    from ..slam import action_model, offline
     from .figures import ParticleSnapshot
 
-    warmup()
-    odom = PoseBuffer()
-    odom.extend(seq.odom_t, seq.odom)
-    stamps = np.array([s.utime for s in seq.scans], dtype=np.float64) * 1e-6
-    d = np.diff(stamps)
-    d = d[d > 0]
-    pipe = ScanPipeline(cfg.lidar, period_hint_s=float(np.median(d)) if d.size else None)
-    slam = Slam(cfg, rng=np.random.default_rng(seed))
     pred_rng = np.random.default_rng([seed, 5])
-    pred: FloatArray | None = None
-    pred_odom: FloatArray | None = None
+    n = cfg.filter.particles
+    st: dict[str, Any] = {"pred": None, "pred_odom": None, "travelled": 0.0, "next_at": 0.0}
     t: list[float] = []
     poses: list[FloatArray] = []
     odo: list[FloatArray] = []
@@ -582,24 +570,18 @@ def _slam_with_snapshots(seq: Any, cfg: Any, seed: int, step_m: float) -> dict[s
     pred_c: list[tuple[FloatArray, FloatArray]] = []
     snaps: list[ParticleSnapshot] = []
     pred_snaps: list[ParticleSnapshot] = []
-    travelled = 0.0
-    next_at = 0.0
-    n = cfg.filter.particles
-    for s in seq.scans:
-        prepared = pipe.prepare(s.ranges, s.thetas, s.times_us, s.utime, odom)
-        if prepared is None:
-            continue
-        ref = prepared[0]
-        u = slam.update(*prepared)
-        if pred is None or pred_odom is None:
-            pred, pred_odom = np.repeat(ref.reshape(1, 3), n, axis=0), ref.copy()
-        elif not action_model.is_motion_small(pred_odom, ref, cfg.action):
-            pred = action_model.sample(pred, pred_odom, ref, cfg.action, pred_rng)
-            pred_odom = ref.copy()
+
+    def look(slam: Any, ref: FloatArray, u: Any) -> None:
+        if st["pred"] is None:
+            st["pred"], st["pred_odom"] = np.repeat(ref.reshape(1, 3), n, axis=0), ref.copy()
+        elif not action_model.is_motion_small(st["pred_odom"], ref, cfg.action):
+            st["pred"] = action_model.sample(st["pred"], st["pred_odom"], ref, cfg.action, pred_rng)
+            st["pred_odom"] = ref.copy()
         if not np.isfinite(u.pose).all():
-            continue
+            return
+        pred = st["pred"]
         if poses:
-            travelled += math.hypot(u.pose[0] - poses[-1][0], u.pose[1] - poses[-1][1])
+            st["travelled"] += math.hypot(u.pose[0] - poses[-1][0], u.pose[1] - poses[-1][1])
         t.append(u.t_s)
         poses.append(u.pose)
         odo.append(np.asarray(ref, dtype=np.float64).copy())
@@ -608,16 +590,18 @@ def _slam_with_snapshots(seq: Any, cfg: Any, seed: int, step_m: float) -> dict[s
         dev = slam.particles[:, :2] - mu
         slam_c.append((mu, (dev * w[:, None]).T @ dev))
         pred_c.append((pred[:, :2].mean(axis=0), np.cov(pred[:, :2].T)))
-        if u.filtered and travelled >= next_at:
+        if u.filtered and st["travelled"] >= st["next_at"]:
             snaps.append(ParticleSnapshot(u.t_s, slam.particles.copy(), u.pose.copy()))
             pred_snaps.append(ParticleSnapshot(u.t_s, pred.copy(), pred.mean(axis=0)))
-            next_at = travelled + step_m
+            st["next_at"] = st["travelled"] + step_m
+
+    offline.run(seq, cfg, np.random.default_rng(seed), on_update=look)
     t0 = t[0] if t else 0.0
     for sn in (*snaps, *pred_snaps):
         sn.t_s -= t0
     return {"t_s": np.asarray(t), "poses": np.asarray(poses).reshape(-1, 3), "odom": np.asarray(odo).reshape(-1, 3),
             "slam_clouds": slam_c, "prediction_clouds": pred_c, "snapshots": snaps,
-            "prediction_snapshots": pred_snaps, "travelled_m": travelled}
+            "prediction_snapshots": pred_snaps, "travelled_m": st["travelled"]}
 
 
 def _inside_95(clouds: list[tuple[FloatArray, FloatArray]], truth_xy: FloatArray) -> tuple[FloatArray, FloatArray]:

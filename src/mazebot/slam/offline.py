@@ -86,7 +86,8 @@ class RunResult:
 
 def run(seq: Sequence, cfg: SlamConfig, rng: np.random.Generator, *, grid: OccupancyGrid | None = None,
         initial_pose: FloatArray | None = None, keep_scans: bool = False,
-        progress: Callable[[int, int], None] | None = None) -> RunResult:
+        progress: Callable[[int, int], None] | None = None,
+        on_update: Callable[[Slam, FloatArray, UpdateResult], None] | None = None) -> RunResult:
     """Process every scan of ``seq``.
 
     Args:
@@ -97,6 +98,8 @@ def run(seq: Sequence, cfg: SlamConfig, rng: np.random.Generator, *, grid: Occup
         initial_pose: see :class:`~mazebot.slam.slam.Slam`.
         keep_scans: keep each processed scan's :class:`~mazebot.slam.scan.LocalScan` in the result.
         progress: called as ``progress(done, total)`` after each scan.
+        on_update: called as ``on_update(slam, odom_pose, result)`` after every filter update (before the
+            result is checked for a finite pose), e.g. to look at the particles.
 
     Returns:
         The trajectory, per-update results and the final filter.
@@ -121,6 +124,8 @@ def run(seq: Sequence, cfg: SlamConfig, rng: np.random.Generator, *, grid: Occup
         if prepared is not None:
             ref, local = prepared
             res = slam.update(ref, local)
+            if on_update is not None:
+                on_update(slam, ref, res)
             if np.isfinite(res.pose).all():
                 ts.append(res.t_s)
                 poses.append(res.pose)
