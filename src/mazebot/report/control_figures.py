@@ -38,7 +38,7 @@ def figure2(results: dict[str, Any], path: str | os.PathLike[str]) -> None:
     axes[0].set_ylabel("linear velocity vx (m/s)")
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle("Robot linear velocity for a 1 m square path (cf. seed Fig. 2)", fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))  # leave the suptitle its own band
     save_figure(fig, path)
 
 
@@ -68,5 +68,5 @@ def figure3(results: dict[str, Any], path: str | os.PathLike[str]) -> None:
     axes[0].set_xlim(-0.15, 1.15)
     axes[0].set_ylim(-0.15, 1.15)
     fig.suptitle("Odometry path at low and high speed against truth (cf. seed Fig. 3)", fontsize=11)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))  # leave the suptitle its own band
     save_figure(fig, path)
