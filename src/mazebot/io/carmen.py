@@ -17,7 +17,6 @@ skipped (and counted). A FLASER or ODOM line with the wrong number of fields or 
 from __future__ import annotations
 
 import collections
-import gzip
 import math
 import os
 from dataclasses import dataclass, field
@@ -27,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import LogFormatError, file_error
-from .tokens import is_float
+from .text import is_float, open_text, read_text
 
 FloatArray = NDArray[np.float64]
 
@@ -72,20 +71,6 @@ def beam_angles(n: int) -> FloatArray:
     return -math.pi / 2.0 + np.arange(n, dtype=np.float64) * res
 
 
-def _open_text(p: Path) -> list[str]:
-    try:
-        with open(p, "rb") as f:
-            head = f.read(2)
-        if head == b"\x1f\x8b":
-            with gzip.open(p, "rt", encoding="ascii", errors="replace") as g:
-                return g.read().splitlines()
-        return p.read_text(encoding="ascii", errors="replace").splitlines()
-    except FileNotFoundError:
-        raise file_error(LogFormatError, p, "no such file") from None
-    except (OSError, EOFError) as e:
-        raise file_error(LogFormatError, p, f"cannot read ({e.__class__.__name__}: {e})") from None
-
-
 def _floats(p: Path, lineno: int, tokens: list[str], what: str) -> list[float]:
     try:
         return [float(t) for t in tokens]
@@ -98,7 +83,7 @@ def _floats(p: Path, lineno: int, tokens: list[str], what: str) -> list[float]:
 def read_carmen(path: str | os.PathLike[str]) -> CarmenLog:
     """Read a CARMEN log (plain or gzipped). Raises LogFormatError with ``file: line N: ...``."""
     p = Path(path)
-    lines = _open_text(p)
+    lines = read_text(p, LogFormatError).splitlines()
     scans: list[CarmenScan] = []
     odom_t: list[float] = []
     odom: list[tuple[float, float, float]] = []
@@ -147,10 +132,7 @@ def looks_like_carmen(path: str | os.PathLike[str]) -> bool:
     """Whether a file's first lines look like a CARMEN log (gzipped or not)."""
     p = Path(path)
     try:
-        with open(p, "rb") as f:
-            head = f.read(2)
-        opener = gzip.open if head == b"\x1f\x8b" else open
-        with opener(p, "rt", encoding="ascii", errors="replace") as f:  # type: ignore[operator]
+        with open_text(p) as f:
             for _ in range(400):
                 line = f.readline()
                 if not line:

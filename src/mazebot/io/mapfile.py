@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import MapFormatError, file_error
 from ..grid import LOG_ODDS_MAX, LOG_ODDS_MIN, GridSpec, OccupancyGrid
 from .atomic import atomic_open, atomic_write_bytes, atomic_write_text
-from .tokens import is_int
+from .text import is_int
 
 PathLike = str | os.PathLike[str]
 

@@ -15,7 +15,6 @@ degree; the laser sits about 25 cm ahead of the robot's centre (instruct.txt).
 
 from __future__ import annotations
 
-import gzip
 import math
 import os
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from numpy.typing import NDArray
 
 from ..errors import LogFormatError, MapFormatError, file_error
 from ..grid import GridSpec, OccupancyGrid
-from .tokens import is_float
+from .text import GZIP_MAGIC, is_float, open_text, read_text
 
 FloatArray = NDArray[np.float64]
 LOG_ODDS_SCALE = 16.0  # int8 log-odds per nat: p = 0.99 -> 74, p = 0.01 -> -74
@@ -34,24 +33,10 @@ LASER_OFFSET_M = 0.25  # instruct.txt: "approximately 25 cm offset forward"
 NO_RETURN_CM = 8183.0  # the largest reading in the logs: the laser's out-of-range value
 
 
-def _read_text(p: Path, cls: type[LogFormatError] | type[MapFormatError]) -> str:
-    try:
-        with open(p, "rb") as f:
-            head = f.read(2)
-        if head == b"\x1f\x8b":
-            with gzip.open(p, "rt", encoding="ascii", errors="replace") as g:
-                return g.read()
-        return p.read_text(encoding="ascii", errors="replace")
-    except FileNotFoundError:
-        raise file_error(cls, p, "no such file") from None
-    except (OSError, EOFError) as e:
-        raise file_error(cls, p, f"cannot read ({e.__class__.__name__}: {e})") from None
-
-
 def read_wean_map(path: str | os.PathLike[str]) -> OccupancyGrid:
     """Read ``wean.dat`` (or ``.dat.gz``) as a log-odds grid in metres (origin at (0, 0))."""
     p = Path(path)
-    text = _read_text(p, MapFormatError)
+    text = read_text(p, MapFormatError)
     head, sep, body = text.partition("global_map[0]:")
     if not sep:
         raise file_error(MapFormatError, p, "no 'global_map[0]:' line (not a bee-map file)")
@@ -108,7 +93,7 @@ class WeanLog:
 def read_wean_log(path: str | os.PathLike[str]) -> WeanLog:
     """Read a ``robotdata*.log``. Raises LogFormatError naming ``file: line N``."""
     p = Path(path)
-    text = _read_text(p, LogFormatError)
+    text = read_text(p, LogFormatError)
     ot: list[float] = []
     op: list[tuple[float, float, float]] = []
     lt: list[float] = []
@@ -161,7 +146,7 @@ def looks_like_wean_log(path: str | os.PathLike[str]) -> bool:
             head = f.read(4096)
     except OSError:
         return False
-    if head[:2] == b"\x1f\x8b":
+    if head[:2] == GZIP_MAGIC:
         return False
     first = head.split(b"\n", 1)[0].split()
     return bool(first) and ((first[0] == b"O" and len(first) == 5) or (first[0] == b"L" and len(first) == 188)
@@ -171,10 +156,7 @@ def looks_like_wean_log(path: str | os.PathLike[str]) -> bool:
 def looks_like_wean_map(path: str | os.PathLike[str]) -> bool:
     p = Path(path)
     try:
-        with open(p, "rb") as f:
-            head = f.read(2)
-        opener = gzip.open if head == b"\x1f\x8b" else open
-        with opener(p, "rt", encoding="ascii", errors="replace") as f:  # type: ignore[operator]
+        with open_text(p) as f:
             return "robot_specifications" in f.read(512)
     except (OSError, EOFError):
         return False

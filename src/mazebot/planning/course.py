@@ -38,7 +38,7 @@ from scipy import ndimage
 
 from ..errors import InputError, file_error
 from ..grid import OccupancyGrid
-from ..io.tokens import is_float
+from ..io.text import is_float
 from .astar import Planner, PlanResult
 from .config import PlannerConfig
 from .distance import BOUNDARY_SLACK, obstacle_mask
