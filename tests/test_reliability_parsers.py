@@ -215,3 +215,24 @@ def test_sweep_config_on_arbitrary_yaml(text: str) -> None:
         load_config(p)
     except InputError as e:
         _one_line(e)
+
+
+@_SETTINGS
+@given(st.binary(max_size=200))
+def test_text_readers_on_arbitrary_bytes(data: bytes) -> None:
+    """Bytes that are not text (e.g. 0xff) were a UnicodeDecodeError traceback in the TUM and YAML readers."""
+    for name, read in (("t.tum", read_tum), ("m.yaml", read_pgm_yaml)):
+        p = _tmp(name, data)
+        try:
+            read(p)
+        except InputError as e:
+            _one_line(e)
+            assert str(e).startswith(str(p))
+
+
+def test_non_text_bytes_are_a_one_line_error(tmp_path: Path) -> None:
+    for name, read in (("bad.tum", read_tum), ("bad.yaml", read_pgm_yaml), ("bad.map", read_map)):
+        p = tmp_path / name
+        p.write_bytes(b"0 0 1 1 0.05\n\xff\xfe\n")
+        with pytest.raises(InputError, match=r"cannot read \(UnicodeDecodeError\)"):
+            read(p)

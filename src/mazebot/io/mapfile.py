@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import MapFormatError, file_error
 from ..grid import LOG_ODDS_MAX, LOG_ODDS_MIN, GridSpec, OccupancyGrid
 from .atomic import atomic_open, atomic_write_bytes, atomic_write_text
-from .text import is_int
+from .text import is_int, read_text
 
 PathLike = str | os.PathLike[str]
 
@@ -31,12 +31,7 @@ def _fmt_num(v: float) -> str:
 def read_map(path: PathLike) -> OccupancyGrid:
     """Read an MBot ``.map`` file. Raises :class:`MapFormatError` naming the file and the problem."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="ascii")
-    except FileNotFoundError:
-        raise file_error(MapFormatError, p, "no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise file_error(MapFormatError, p, f"cannot read ({e.__class__.__name__})") from None
+    text = read_text(p, MapFormatError, strict=True)
     header, _, body = text.partition("\n")
     h = header.split()
     if len(h) != 5:
@@ -138,11 +133,10 @@ def read_pgm_yaml(yaml_path: PathLike) -> OccupancyGrid:
     import yaml
 
     yp = Path(yaml_path)
+    text = read_text(yp, MapFormatError, encoding="utf-8", strict=True)
     try:
-        meta = yaml.safe_load(yp.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise file_error(MapFormatError, yp, "no such file") from None
-    except (OSError, yaml.YAMLError) as e:
+        meta = yaml.safe_load(text)
+    except yaml.YAMLError as e:
         raise file_error(MapFormatError, yp, f"not valid YAML ({e.__class__.__name__})") from None
     if not isinstance(meta, dict):
         raise file_error(MapFormatError, yp, "expected a mapping")

@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import LogFormatError, file_error
 from .atomic import atomic_open
+from .text import read_text
 
 
 def format_tum_row(t_s: float, x: float, y: float, theta: float) -> str:
@@ -33,10 +34,7 @@ def read_tum(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArray
     """Read a TUM file: times (M,) and planar poses (M, 3) (yaw from the quaternion)."""
     p = Path(path)
     rows = []
-    try:
-        lines = p.read_text(encoding="ascii").splitlines()
-    except FileNotFoundError:
-        raise file_error(LogFormatError, p, "no such file") from None
+    lines = read_text(p, LogFormatError, strict=True).splitlines()
     for n, line in enumerate(lines, 1):
         s = line.strip()
         if not s or s.startswith("#"):

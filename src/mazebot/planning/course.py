@@ -38,7 +38,7 @@ from scipy import ndimage
 
 from ..errors import InputError, file_error
 from ..grid import OccupancyGrid
-from ..io.text import is_float
+from ..io.text import is_float, read_text
 from .astar import Planner, PlanResult
 from .config import PlannerConfig
 from .distance import BOUNDARY_SLACK, obstacle_mask
@@ -96,12 +96,7 @@ def read_poses(path: PathLike) -> PosesFile:
             expected token other than 0 or 1 (one line, naming the file).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="ascii")
-    except FileNotFoundError:
-        raise file_error(InputError, p, "no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise file_error(InputError, p, f"cannot read ({e.__class__.__name__})") from None
+    text = read_text(p, InputError, strict=True)
     tokens = text.split()
     if not tokens:
         raise file_error(InputError, p, "empty file (expected a case count)")
