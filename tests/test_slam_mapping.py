@@ -132,3 +132,59 @@ def test_grow_keeps_cells_aligned():
     x, y = g.spec.cell_to_world_scalar(7, 3)
     assert big.value_at(x, y) == 42
     assert int(np.count_nonzero(big.cells)) == 1
+
+
+def _wall_scan(angles_deg, wall_x=1.0):
+    """Rays from the origin to the vertical wall x = wall_x, one per angle (degrees, |a| < 90)."""
+    from mazebot.slam.scan import LocalScan
+
+    a = np.radians(np.asarray(angles_deg, dtype=float))
+    ends = np.stack([np.full(a.size, wall_x), wall_x * np.tan(a)], axis=1)
+    return LocalScan(0.0, np.zeros_like(ends), ends, np.ones(a.size, dtype=bool))
+
+
+def test_surface_normals_of_a_flat_wall_ignore_incidence():
+    scan = _wall_scan(np.arange(-60, 61, 1.0))
+    assert np.allclose(scan.normals, [1.0, 0.0], atol=1e-9)  # away from the sensor, whatever the incidence
+
+
+def test_surface_normals_fall_back_to_the_ray_at_depth_edges_and_lone_hits():
+    from mazebot.slam.scan import LocalScan
+
+    # Two walls at 1 m and 3 m: the rays at the jump keep their one-sided normals; a lone return (its
+    # neighbours did not return) gets its ray's direction.
+    a = np.radians(np.arange(-10, 11, 1.0))
+    r = np.where(a < 0, 1.0 / np.cos(a), 3.0 / np.cos(a))
+    ends = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    hit = np.ones(a.size, dtype=bool)
+    scan = LocalScan(0.0, np.zeros_like(ends), ends, hit)
+    assert np.allclose(scan.normals, [1.0, 0.0], atol=1e-9)
+    lone = hit.copy()
+    lone[[4, 6]] = False
+    scan = LocalScan(0.0, np.zeros_like(ends), ends, lone)
+    ray = ends[5] / np.linalg.norm(ends[5])
+    assert np.allclose(scan.normals[5], ray)
+
+
+def test_hits_move_into_the_wall_by_the_offset_along_the_normal():
+    from mazebot.slam.mapping import extend_hits
+
+    deg = np.arange(0.0, 61.0, 1.0)
+    scan = _wall_scan(deg)
+    along_normal = extend_hits(scan.origins, scan.ends, scan.hit, 0.025, scan.normals)
+    along_ray = extend_hits(scan.origins, scan.ends, scan.hit, 0.025)
+    assert np.allclose(along_normal[:, 0], 1.025)  # every hit half a 5 cm cell deep
+    assert np.allclose(along_ray[:, 0], 1.0 + 0.025 * np.cos(np.radians(deg)))
+    assert np.allclose(along_normal[:, 1], scan.ends[:, 1])
+
+
+def test_map_of_a_border_aligned_wall_from_oblique_rays_marks_only_the_wall_cells():
+    from mazebot.slam.mapping import update_map
+
+    # The wall's face x = 1.0 lies on a cell border; every hit, however oblique, lands in the column
+    # behind it (ix 20), and none in the free column in front (ix 19).
+    scan = _wall_scan(np.arange(-70, 71, 0.5))
+    grid = OccupancyGrid.empty(GridSpec(-0.5, -3.0, 0.05, 40, 120))
+    update_map(grid, [0.0, 0.0, 0.0], scan, MappingConfig())
+    occ = grid.cells > 0
+    assert occ[:, 30].any() and not occ[:, 29].any()

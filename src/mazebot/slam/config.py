@@ -104,8 +104,8 @@ class MappingConfig:
     height_m: float = 10.0
     grow: bool = True  # enlarge the grid when a ray ends outside it (unknown arenas, building data sets)
     grow_step_m: float = 5.0  # enlarge by whole steps, to reallocate rarely
-    # Hits are marked this many cells behind the measured endpoint (see mapping.extend_hits): half a cell
-    # puts a surface lying on a cell border into the cell behind it. 0 gives botlab's raw-endpoint rule.
+    # Hits are marked this many cells into the surface, along its normal (see mapping.extend_hits): half a
+    # cell puts a surface lying on a cell border into the cell behind it. 0 gives botlab's raw-endpoint rule.
     hit_offset_cells: float = 0.5
 
     def __post_init__(self) -> None:
@@ -264,6 +264,12 @@ class LocalizeConfig:
     # 20000 particles over a building leave ~0.3 m and ~10 degrees between neighbours, wider than the
     # sensor model's sigma: without the steps the particle nearest the truth scores like a random one.
     global_refine_iterations: int = 4
+    # Where a given map keeps its surfaces: this many cells in front of its occupied cells' centres,
+    # along the normal (beams are scored that far behind their endpoints, as the mapping's
+    # hit_offset_cells does for maps this SLAM builds). 0: a map made by marking the cell that holds each
+    # endpoint (the Wean map, CARMEN's and botlab's maps). On the Wean logs 0.5 (the SLAM's own rule, wrongly
+    # applied to a foreign map) took robotdata3's median error after convergence from 0.03 m to 0.09 m.
+    map_surface_cells: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

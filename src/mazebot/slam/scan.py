@@ -102,12 +102,19 @@ class CleanScan:
 
 @dataclass(frozen=True, slots=True)
 class LocalScan:
-    """A deskewed scan in the robot frame at ``t_s``: origins and endpoints of each ray (n, 2), metres."""
+    """A deskewed scan in the robot frame at ``t_s``: origins and endpoints of each ray (n, 2), metres.
+
+    ``normals`` (n, 2), computed on construction: the surface normal at each hit (:func:`surface_normals`).
+    """
 
     t_s: float
     origins: FloatArray
     ends: FloatArray
     hit: NDArray[np.bool_]
+    normals: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "normals", surface_normals(self.origins, self.ends, self.hit))
 
     @property
     def n(self) -> int:
@@ -116,6 +123,47 @@ class LocalScan:
     def hit_points(self) -> FloatArray:
         """Endpoints of the rays that returned, (m, 2)."""
         return np.ascontiguousarray(self.ends[self.hit])
+
+
+def surface_normals(origins: ArrayLike, ends: ArrayLike, hit: ArrayLike, min_gap_m: float = 0.1,
+                    spacing_factor: float = 4.0, max_dphi_rad: float = 0.1) -> NDArray[np.float64]:
+    """Unit normals (n, 2) of the surface at each returned ray's endpoint, pointing away from the sensor.
+
+    The rays are in angle order (as :func:`clean_scan` leaves them). The tangent at
+    endpoint i is the chord between its neighbours' endpoints (one-sided at a neighbour that did not
+    return, lies more than ``max_dphi_rad`` away in angle, or lies on another surface: farther than
+    ``max(min_gap_m, spacing_factor · r_i · Δφ)`` from endpoint i, Δφ the angle between the two rays). Where neither neighbour is usable — a lone return, a
+    depth edge on both sides — the ray's own direction stands in. Rows of rays that did not return are
+    their ray directions.
+    """
+    o = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+    e = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+    h = np.asarray(hit, dtype=np.bool_).reshape(-1)
+    d = e - o
+    r = np.hypot(d[:, 0], d[:, 1])
+    ray = d / np.where(r > 0, r, 1.0)[:, None]
+    n = e.shape[0]
+    if n < 3:
+        return ray
+    phi = np.arctan2(d[:, 1], d[:, 0])
+
+    def usable(j: NDArray[np.int64]) -> NDArray[np.bool_]:
+        gap = np.hypot(*(e[j] - e).T)
+        dphi = np.abs(np.remainder(phi[j] - phi + np.pi, 2 * np.pi) - np.pi)
+        return (h & h[j] & (gap <= np.maximum(min_gap_m, spacing_factor * r * dphi)) & (gap > 0)
+                & (dphi <= max_dphi_rad))
+
+    idx = np.arange(n)
+    nxt, prv = (idx + 1) % n, (idx - 1) % n
+    ok_n, ok_p = usable(nxt), usable(prv)
+    a = np.where(ok_p[:, None], e[prv], e)
+    b = np.where(ok_n[:, None], e[nxt], e)
+    t = b - a
+    tl = np.hypot(t[:, 0], t[:, 1])
+    good = (ok_n | ok_p) & (tl > 0)
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.where(tl > 0, tl, 1.0)[:, None]
+    nrm *= np.sign(np.sum(nrm * ray, axis=1))[:, None] + (np.sum(nrm * ray, axis=1) == 0)[:, None]
+    return np.where(good[:, None], nrm, ray)
 
 
 def _times_are_real(times_us: NDArray[np.int64], period_s: float, cfg: LidarConfig) -> bool:
