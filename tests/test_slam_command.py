@@ -124,3 +124,26 @@ def test_bench_table_rows(tmp_path):
     assert set(rows) == {100, 20} and rows[100]["seed_us"] == SEED_TABLE_V_US[100] and rows[20]["seed_us"] is None
     for r in rows.values():
         assert r["updates"] > 10 and 0 < r["filter_us_mean"] <= r["slam_us_mean"]
+
+
+def test_truth_lag_recovers_a_known_delay():
+    from mazebot.slam.evaluate import truth_lag
+
+    t = np.arange(0.0, 30.0, 0.01)
+    theta = 0.8 * np.sin(0.7 * t) + 0.3 * np.sin(2.1 * t)  # a robot turning back and forth
+    odom = np.stack([np.cos(t), np.sin(t), 1.06 * theta], axis=1)  # heading 6 % high, as the 2017 gyro
+    truth = np.stack([np.cos(t), np.sin(t), theta], axis=1)
+    lag = truth_lag(t, odom, t + 0.21, truth)  # the truth stamped 0.21 s late
+    assert lag is not None and lag["lag_s"] == pytest.approx(0.21, abs=0.006)
+    assert lag["rms_at_lag_rad"] < lag["rms_at_zero_rad"]
+    assert truth_lag(t, np.zeros((t.size, 3)), t, truth) is None  # an odometry that never turns says nothing
+    assert truth_lag(t[:50], odom[:50], t[:50], truth[:50]) is None  # too short an overlap
+
+
+def test_drive_square_truth_is_stamped_late(shared_data, tmp_path):
+    s = run_log(shared_data / "mbot-logs/drive_square_no_slam.log", tmp_path)
+    # Heading increments of TRUE_POSE against the odometry put the truth ~0.21 s late (the speed profile
+    # agrees); synced, odometry and SLAM both score better than on the raw stamps.
+    assert s["truth_lag"]["lag_s"] == pytest.approx(0.21, abs=0.03)
+    assert s["odometry_ate_truth_synced"]["rmse_m"] < s["odometry_ate"]["rmse_m"]
+    assert s["ate_truth_synced"]["rmse_m"] < s["ate"]["rmse_m"]

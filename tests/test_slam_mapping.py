@@ -188,3 +188,53 @@ def test_map_of_a_border_aligned_wall_from_oblique_rays_marks_only_the_wall_cell
     update_map(grid, [0.0, 0.0, 0.0], scan, MappingConfig())
     occ = grid.cells > 0
     assert occ[:, 30].any() and not occ[:, 29].any()
+
+
+def twin_surface_normals(origins, ends, hit, min_gap_m: float = 0.1,
+                    spacing_factor: float = 4.0, max_dphi_rad: float = 0.1):
+    """Plain-numpy twin of ``mazebot.slam.scan.surface_normals`` (vectorised over the rays)."""
+    o = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+    e = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
+    h = np.asarray(hit, dtype=np.bool_).reshape(-1)
+    d = e - o
+    r = np.hypot(d[:, 0], d[:, 1])
+    ray = d / np.where(r > 0, r, 1.0)[:, None]
+    n = e.shape[0]
+    if n < 3:
+        return ray
+    phi = np.arctan2(d[:, 1], d[:, 0])
+
+    def usable(j):
+        gap = np.hypot(*(e[j] - e).T)
+        dphi = np.abs(np.remainder(phi[j] - phi + np.pi, 2 * np.pi) - np.pi)
+        return (h & h[j] & (gap <= np.maximum(min_gap_m, spacing_factor * r * dphi)) & (gap > 0)
+                & (dphi <= max_dphi_rad))
+
+    idx = np.arange(n)
+    nxt, prv = (idx + 1) % n, (idx - 1) % n
+    ok_n, ok_p = usable(nxt), usable(prv)
+    a = np.where(ok_p[:, None], e[prv], e)
+    b = np.where(ok_n[:, None], e[nxt], e)
+    t = b - a
+    tl = np.hypot(t[:, 0], t[:, 1])
+    good = (ok_n | ok_p) & (tl > 0)
+    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.where(tl > 0, tl, 1.0)[:, None]
+    nrm *= np.sign(np.sum(nrm * ray, axis=1))[:, None] + (np.sum(nrm * ray, axis=1) == 0)[:, None]
+    return np.where(good[:, None], nrm, ray)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(0, 80), holes=st.floats(0.0, 0.5))
+def test_surface_normals_kernel_matches_twin(seed, n, holes):
+    from mazebot.slam.scan import surface_normals
+
+    rng = np.random.default_rng(seed)
+    a = np.sort(rng.uniform(-np.pi, np.pi, n))
+    r = rng.choice([0.5, 1.0, 3.0], n) + rng.normal(0, 0.02, n)  # three surfaces: depth edges
+    ends = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    origins = rng.normal(0, 0.01, (n, 2))
+    hit = rng.uniform(size=n) >= holes
+    got = surface_normals(origins, ends, hit)
+    want = twin_surface_normals(origins, ends, hit)
+    assert np.allclose(got, want, atol=1e-9)
+    assert np.allclose(np.hypot(got[:, 0], got[:, 1]), 1.0) if n else got.shape == (0, 2)

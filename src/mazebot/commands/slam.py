@@ -20,8 +20,10 @@ remains between odometry and lidar is measured from the scans (``--sync auto``,
 :mod:`mazebot.slam.sync`) and removed when it is significant (2017-12-08: 0.055 s). ATE is reported
 several ways: ``ate`` associates TRUE_POSE by its raw ``utime`` (the convention of the data README's
 figures: odometry 0.123 / 0.082 m), ``ate_clock_corrected`` after putting TRUE_POSE on the lidar clock by
-the latency envelope, and ``ate_fitted_time_offset`` after fitting a constant truth time offset (a
-diagnostic of the truth's own timing: drive_square's TRUE_POSE lags the lidar by ~0.2 s).
+the latency envelope, ``ate_truth_synced`` after moving TRUE_POSE by its lag against the odometry
+(``truth_lag``: heading increments of the two tracks, never the estimate; drive_square's truth is stamped
+~0.21 s late, 2017-12-08's ~0.11 s), and ``ate_fitted_time_offset`` after fitting a constant truth time
+offset to the estimate itself (a diagnostic only).
 
 Outputs in DIR (each written atomically): ``trajectory.tum``, ``map.map``, ``map.png``, ``summary.json``.
 """
@@ -363,6 +365,15 @@ def evaluate(seq: Sequence, res: RunResult) -> dict[str, Any]:
         ct, cp = seq.extra_odometry["channel_raw_utime"]
         out["odometry_channel_ate_raw_utime"] = _ate_dict(ct, cp, seq.truth_t, seq.truth)
     if seq.info.get("format") == "lcm":
+        # The truth's stamp lag against the odometry (from those two tracks only; see truth_lag), and the
+        # ATE with TRUE_POSE moved onto the robot's clock by it.
+        from ..slam.evaluate import truth_lag
+
+        lag = truth_lag(seq.odom_t, seq.odom, seq.truth_t, seq.truth)
+        if lag is not None:
+            out["truth_lag"] = lag
+            out["ate_truth_synced"] = _ate_dict(res.t_s, res.poses, seq.truth_t - lag["lag_s"], seq.truth)
+            out["odometry_ate_truth_synced"] = _ate_dict(res.t_s, odo, seq.truth_t - lag["lag_s"], seq.truth)
         # Recorded truth on its own clock: how much of the ATE is timing (see _ate_fitted_offset).
         out["ate_fitted_time_offset"] = _ate_fitted_offset(res.t_s, res.poses, seq.truth_t, seq.truth)
         out["odometry_ate_fitted_time_offset"] = _ate_fitted_offset(res.t_s, odo, seq.truth_t, seq.truth)
@@ -630,6 +641,9 @@ def cmd_slam(args: argparse.Namespace) -> int:
             f"{s['real_time_factor']:.0f}x real time")
     if s.get("ate"):
         line += f", ATE {s['ate']['rmse_m']:.4f} m (odometry {s['odometry_ate']['rmse_m']:.4f} m)"
+    if s.get("ate_truth_synced") and s.get("odometry_ate_truth_synced"):
+        line += (f"; truth {s['truth_lag']['lag_s']:+.3f} s late: ATE {s['ate_truth_synced']['rmse_m']:.4f} m "
+                 f"(odometry {s['odometry_ate_truth_synced']['rmse_m']:.4f} m)")
     if s.get("relations"):
         line += f", relation error {s['relations']['trans_mean_m']:.4f} m"
     loc = s.get("localization")

@@ -46,3 +46,43 @@ def best_match(pose: ArrayLike, points: ArrayLike, field: LikelihoodField, *, ha
     inside = abs(d[0]) < half_xy_m - step / 2 and abs(d[1]) < half_xy_m - step / 2 and abs(d[2]) < half_th_rad - 0.005
     res = refine_pose(best, pts, field, RefineConfig(max_correction_m=step * 2, max_correction_rad=0.02))
     return res.pose, bool(inside)
+
+
+def truth_lag(odom_t: ArrayLike, odom: ArrayLike, truth_t: ArrayLike, truth: ArrayLike, *, window_s: float = 0.2,
+              step_s: float = 0.02, search_s: float = 0.5, resolution_s: float = 0.005) -> dict[str, float] | None:
+    """How late a ground-truth track is stamped against the odometry: the lag of its heading increments.
+
+    Over a uniform grid of times t, the heading change of each track over ``[t − w/2, t + w/2]`` is
+    compared; the lag δ minimising the mean squared difference between truth(t + δ) and odometry(t) is
+    the truth's lag (its stamps move by −δ). Only the truth and the odometry are used — never the SLAM
+    estimate — so the correction is the same for every estimator evaluated against the truth. A heading
+    scale error of the odometry (the 2017 gyro's 5–9 %) does not move the minimum, only its depth.
+
+    Returns ``{"lag_s", "rms_at_lag_rad", "rms_at_zero_rad"}``, or None when the tracks overlap by less
+    than ten windows or the odometry does not turn.
+    """
+    ot = np.asarray(odom_t, dtype=np.float64)
+    tt = np.asarray(truth_t, dtype=np.float64)
+    oth = np.unwrap(np.asarray(odom, dtype=np.float64).reshape(-1, 3)[:, 2])
+    tth = np.unwrap(np.asarray(truth, dtype=np.float64).reshape(-1, 3)[:, 2])
+    if ot.size < 2 or tt.size < 2:
+        return None
+    lo = max(ot[0], tt[0]) + search_s + window_s
+    hi = min(ot[-1], tt[-1]) - search_s - window_s
+    if hi - lo < 10 * window_s:
+        return None
+    g = np.arange(lo, hi, step_s)
+    h = window_s / 2
+
+    def inc(t: FloatArray, th: FloatArray, q: FloatArray) -> FloatArray:
+        return np.interp(q + h, t, th) - np.interp(q - h, t, th)
+
+    wo = inc(ot, oth, g)
+    if not np.any(np.abs(wo) > 0.01):
+        return None
+    lags = np.arange(-search_s, search_s + resolution_s / 2, resolution_s)
+    cost = np.array([np.mean((inc(tt, tth, g + d) - wo) ** 2) for d in lags])
+    i = int(np.argmin(cost))
+    zero = float(np.mean((inc(tt, tth, g) - wo) ** 2))
+    return {"lag_s": round(float(lags[i]), 4), "rms_at_lag_rad": float(np.sqrt(cost[i])),
+            "rms_at_zero_rad": float(np.sqrt(zero))}

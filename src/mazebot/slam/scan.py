@@ -30,10 +30,12 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..geometry import compose, relative
+from ._jit import JIT_STRICT
 from .config import LidarConfig, RayTiming
 
 FloatArray = NDArray[np.float64]
@@ -125,45 +127,70 @@ class LocalScan:
         return np.ascontiguousarray(self.ends[self.hit])
 
 
+@numba.njit(**JIT_STRICT)
+def _surface_normals(o: FloatArray, e: FloatArray, h: NDArray[np.bool_], min_gap_m: float, spacing_factor: float,
+                     max_dphi_rad: float, out: FloatArray) -> None:
+    """Kernel of :func:`surface_normals` (``out`` (n, 2) receives the normals); tests hold a numpy twin."""
+    n = e.shape[0]
+    for i in range(n):
+        dx = e[i, 0] - o[i, 0]
+        dy = e[i, 1] - o[i, 1]
+        r = math.sqrt(dx * dx + dy * dy)
+        rx = dx / r if r > 0 else dx
+        ry = dy / r if r > 0 else dy
+        out[i, 0] = rx
+        out[i, 1] = ry
+        if not h[i] or n < 3:
+            continue
+        phi = math.atan2(dy, dx)
+        ax, ay = e[i, 0], e[i, 1]
+        bx, by = e[i, 0], e[i, 1]
+        ok = False
+        for side in range(2):
+            j = (i + 1) % n if side == 0 else (i - 1) % n
+            if not h[j]:
+                continue
+            gx = e[j, 0] - e[i, 0]
+            gy = e[j, 1] - e[i, 1]
+            gap = math.sqrt(gx * gx + gy * gy)
+            dphi = abs((math.atan2(e[j, 1] - o[j, 1], e[j, 0] - o[j, 0]) - phi + math.pi) % (2 * math.pi) - math.pi)
+            if gap > 0 and gap <= max(min_gap_m, spacing_factor * r * dphi) and dphi <= max_dphi_rad:
+                ok = True
+                if side == 0:
+                    bx, by = e[j, 0], e[j, 1]
+                else:
+                    ax, ay = e[j, 0], e[j, 1]
+        tx = bx - ax
+        ty = by - ay
+        tl = math.sqrt(tx * tx + ty * ty)
+        if not ok or tl <= 0:
+            continue
+        nx = -ty / tl
+        ny = tx / tl
+        if nx * rx + ny * ry < 0:
+            nx = -nx
+            ny = -ny
+        out[i, 0] = nx
+        out[i, 1] = ny
+
+
 def surface_normals(origins: ArrayLike, ends: ArrayLike, hit: ArrayLike, min_gap_m: float = 0.1,
                     spacing_factor: float = 4.0, max_dphi_rad: float = 0.1) -> NDArray[np.float64]:
     """Unit normals (n, 2) of the surface at each returned ray's endpoint, pointing away from the sensor.
 
-    The rays are in angle order (as :func:`clean_scan` leaves them). The tangent at
-    endpoint i is the chord between its neighbours' endpoints (one-sided at a neighbour that did not
-    return, lies more than ``max_dphi_rad`` away in angle, or lies on another surface: farther than
-    ``max(min_gap_m, spacing_factor · r_i · Δφ)`` from endpoint i, Δφ the angle between the two rays). Where neither neighbour is usable — a lone return, a
-    depth edge on both sides — the ray's own direction stands in. Rows of rays that did not return are
-    their ray directions.
+    The rays are in angle order (as :func:`clean_scan` leaves them). The tangent at endpoint i is the
+    chord between its neighbours' endpoints (one-sided at a neighbour that did not return, lies more
+    than ``max_dphi_rad`` away in angle, or lies on another surface: farther than
+    ``max(min_gap_m, spacing_factor · r_i · Δφ)`` from endpoint i, Δφ the angle between the two rays).
+    Where neither neighbour is usable — a lone return, a depth edge on both sides — the ray's own
+    direction stands in. Rows of rays that did not return are their ray directions.
     """
-    o = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
-    e = np.asarray(ends, dtype=np.float64).reshape(-1, 2)
-    h = np.asarray(hit, dtype=np.bool_).reshape(-1)
-    d = e - o
-    r = np.hypot(d[:, 0], d[:, 1])
-    ray = d / np.where(r > 0, r, 1.0)[:, None]
-    n = e.shape[0]
-    if n < 3:
-        return ray
-    phi = np.arctan2(d[:, 1], d[:, 0])
-
-    def usable(j: NDArray[np.int64]) -> NDArray[np.bool_]:
-        gap = np.hypot(*(e[j] - e).T)
-        dphi = np.abs(np.remainder(phi[j] - phi + np.pi, 2 * np.pi) - np.pi)
-        return (h & h[j] & (gap <= np.maximum(min_gap_m, spacing_factor * r * dphi)) & (gap > 0)
-                & (dphi <= max_dphi_rad))
-
-    idx = np.arange(n)
-    nxt, prv = (idx + 1) % n, (idx - 1) % n
-    ok_n, ok_p = usable(nxt), usable(prv)
-    a = np.where(ok_p[:, None], e[prv], e)
-    b = np.where(ok_n[:, None], e[nxt], e)
-    t = b - a
-    tl = np.hypot(t[:, 0], t[:, 1])
-    good = (ok_n | ok_p) & (tl > 0)
-    nrm = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.where(tl > 0, tl, 1.0)[:, None]
-    nrm *= np.sign(np.sum(nrm * ray, axis=1))[:, None] + (np.sum(nrm * ray, axis=1) == 0)[:, None]
-    return np.where(good[:, None], nrm, ray)
+    o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 2))
+    e = np.ascontiguousarray(np.asarray(ends, dtype=np.float64).reshape(-1, 2))
+    h = np.ascontiguousarray(np.asarray(hit, dtype=np.bool_).reshape(-1))
+    out = np.empty_like(e)
+    _surface_normals(o, e, h, float(min_gap_m), float(spacing_factor), float(max_dphi_rad), out)
+    return out
 
 
 def _times_are_real(times_us: NDArray[np.int64], period_s: float, cfg: LidarConfig) -> bool:
