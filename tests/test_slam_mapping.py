@@ -171,18 +171,20 @@ def test_hits_move_into_the_wall_by_the_offset_along_the_normal():
 
     deg = np.arange(0.0, 61.0, 1.0)
     scan = _wall_scan(deg)
-    along_normal = extend_hits(scan.origins, scan.ends, scan.hit, 0.025, scan.normals)
-    along_ray = extend_hits(scan.origins, scan.ends, scan.hit, 0.025)
+    along_normal = extend_hits(scan.ends, scan.hit, 0.025, scan.normals)
     assert np.allclose(along_normal[:, 0], 1.025)  # every hit half a 5 cm cell deep
-    assert np.allclose(along_ray[:, 0], 1.0 + 0.025 * np.cos(np.radians(deg)))
     assert np.allclose(along_normal[:, 1], scan.ends[:, 1])
+    # Lone hits (30 degrees apart: no usable neighbour) fall back to their rays, and land cos(incidence) deep.
+    lone = _wall_scan([0.0, 30.0, 60.0])
+    along_ray = extend_hits(lone.ends, lone.hit, 0.025, lone.normals)
+    assert np.allclose(along_ray[:, 0], 1.0 + 0.025 * np.cos(np.radians([0.0, 30.0, 60.0])))
 
 
 def test_map_of_a_border_aligned_wall_from_oblique_rays_marks_only_the_wall_cells():
     from mazebot.slam.mapping import update_map
 
     # The wall's face x = 1.0 lies on a cell border; every hit, however oblique, lands in the column
-    # behind it (ix 20), and none in the free column in front (ix 19).
+    # behind it (ix 30), and none in the free column in front (ix 29).
     scan = _wall_scan(np.arange(-70, 71, 0.5))
     grid = OccupancyGrid.empty(GridSpec(-0.5, -3.0, 0.05, 40, 120))
     update_map(grid, [0.0, 0.0, 0.0], scan, MappingConfig())

@@ -176,8 +176,7 @@ def trace_rays(cells: NDArray[np.int8], spec: GridSpec, pose: ArrayLike, origins
     return MapUpdate(freed, up[: min(n_up, up.shape[0])], n_up > up.shape[0], int(n_cells), int(e.shape[0]))
 
 
-def extend_hits(origins: ArrayLike, ends: ArrayLike, hit: ArrayLike, offset_m: float,
-                normals: ArrayLike | None = None) -> NDArray[np.float64]:
+def extend_hits(ends: ArrayLike, hit: ArrayLike, offset_m: float, normals: ArrayLike) -> NDArray[np.float64]:
     """Endpoints of returned rays moved ``offset_m`` into the surface they hit (passes unchanged).
 
     A range reading is the distance to a surface; the occupied cell is the one *behind* it. Marking the
@@ -186,32 +185,26 @@ def extend_hits(origins: ArrayLike, ends: ArrayLike, hit: ArrayLike, offset_m: f
     border. Moving the hit half a cell into the wall puts it in the wall cell unless the noise exceeds half
     a cell, and the cells before the face are passed (freed) as they should be.
 
-    The move is along the surface's ``normals`` (n, 2) (:func:`~mazebot.slam.scan.surface_normals`), or
-    along the rays when None. Along the normal every hit lands ``offset_m`` deep whatever its incidence,
-    where along the ray an oblique hit lands only ``offset_m · cos(incidence)`` deep: scoring such points
-    against the occupied cells' centres biases scan matching towards the side with the more oblique rays
-    (measured on the explore bench's 8x8 mazes: a heading error of ~2 degrees at a corridor junction,
-    locked into the map as it grew, left 5 cm of drift; along the normal it does not appear).
+    The move is along the surface's ``normals`` (n, 2) (:func:`~mazebot.slam.scan.surface_normals`; the
+    ray's direction where a hit has no usable neighbour). Along the normal every hit lands ``offset_m``
+    deep whatever its incidence, where along the ray an oblique hit lands only ``offset_m · cos(incidence)``
+    deep: scoring such points against the occupied cells' centres biases scan matching towards the side
+    with the more oblique rays (measured on the explore bench's 8x8 mazes: a heading error of ~2 degrees
+    at a corridor junction, locked into the map as it grew, left 5 cm of drift; along the normal it does
+    not appear).
     """
-    o = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
     e = np.array(ends, dtype=np.float64).reshape(-1, 2)
     h = np.asarray(hit, dtype=np.bool_).reshape(-1)
     if offset_m == 0.0 or not h.any():
         return e
-    if normals is not None:
-        e[h] += np.asarray(normals, dtype=np.float64).reshape(-1, 2)[h] * offset_m
-        return e
-    d = e[h] - o[h]
-    n = np.hypot(d[:, 0], d[:, 1])
-    n[n == 0] = 1.0
-    e[h] += d * (offset_m / n)[:, None]
+    e[h] += np.asarray(normals, dtype=np.float64).reshape(-1, 2)[h] * offset_m
     return e
 
 
 def update_map(grid: OccupancyGrid, pose: ArrayLike, scan: LocalScan, cfg: MappingConfig) -> MapUpdate:
     """Integrate a deskewed scan seen from ``pose`` into ``grid`` (in place)."""
     offset = cfg.hit_offset_cells * grid.spec.meters_per_cell
-    ends = extend_hits(scan.origins, scan.ends, scan.hit, offset, scan.normals)
+    ends = extend_hits(scan.ends, scan.hit, offset, scan.normals)
     return trace_rays(grid.cells, grid.spec, pose, scan.origins, ends, scan.hit, cfg.hit_odds, cfg.miss_odds,
                       cfg.max_range_m + offset)
 

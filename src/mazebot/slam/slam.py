@@ -239,12 +239,10 @@ class Slam:
         hit = np.flatnonzero(scan.hit)
         idx = hit[subsample_indices(hit.size, k)]
         o = np.ascontiguousarray(scan.origins[idx])
-        if self.mode is SlamMode.LOCALIZE:
-            assert self.grid is not None
-            offset = self.cfg.localize.map_surface_cells * self.grid.spec.meters_per_cell
-        else:
-            offset = self.cfg.mapping.hit_offset_cells * self.cfg.mapping.meters_per_cell
-        e = extend_hits(o, scan.ends[idx], np.ones(idx.size, dtype=np.bool_), offset, scan.normals[idx])
+        assert self.grid is not None
+        cells = self.cfg.localize.map_surface_cells if self.mode is SlamMode.LOCALIZE else self.cfg.mapping.hit_offset_cells
+        e = extend_hits(scan.ends[idx], np.ones(idx.size, dtype=np.bool_), cells * self.grid.spec.meters_per_cell,
+                        scan.normals[idx])
         return o, np.ascontiguousarray(e)
 
     def update(self, odom_pose: ArrayLike, scan: LocalScan) -> UpdateResult:
