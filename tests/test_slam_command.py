@@ -147,3 +147,5 @@ def test_drive_square_truth_is_stamped_late(shared_data, tmp_path):
     assert s["truth_lag"]["lag_s"] == pytest.approx(0.21, abs=0.03)
     assert s["odometry_ate_truth_synced"]["rmse_m"] < s["odometry_ate"]["rmse_m"]
     assert s["ate_truth_synced"]["rmse_m"] < s["ate"]["rmse_m"]
+    # With the truth that late, even a perfect estimate scores above the 0.04 m on the raw stamps.
+    assert s["perfect_estimate_ate"]["rmse_m"] > 0.05

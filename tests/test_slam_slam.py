@@ -72,7 +72,9 @@ def test_global_localization_converges(room):
     res = run(room, LOC, np.random.default_rng(1), grid=drawn_grid())
     assert res.slam.converged and res.slam.converged_at is not None
     k = res.slam.converged_at
-    assert k < 60
+    # The global search decides after 2 m of travel (update 61 here) and a second, agreeing search.
+    assert k < 80
+    assert res.slam.search_runs >= 2
     err = _localize_error(res, room, k + 5)
     assert np.median(err) < 0.05 and np.percentile(err, 95) < 0.1
 

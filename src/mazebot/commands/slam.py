@@ -374,6 +374,13 @@ def evaluate(seq: Sequence, res: RunResult) -> dict[str, Any]:
             out["truth_lag"] = lag
             out["ate_truth_synced"] = _ate_dict(res.t_s, res.poses, seq.truth_t - lag["lag_s"], seq.truth)
             out["odometry_ate_truth_synced"] = _ate_dict(res.t_s, odo, seq.truth_t - lag["lag_s"], seq.truth)
+            # What a perfect estimate would score on the raw stamps: the truth itself, at each scan's
+            # time on the robot's clock (lag_s later on the truth's), against the truth as stamped.
+            tp = res.t_s + lag["lag_s"]
+            span = (tp >= seq.truth_t[0]) & (tp <= seq.truth_t[-1])
+            if span.sum() >= 2:
+                perfect = interpolate_poses(tp[span], seq.truth_t, seq.truth)
+                out["perfect_estimate_ate"] = _ate_dict(res.t_s[span], perfect, seq.truth_t, seq.truth)
         # Recorded truth on its own clock: how much of the ATE is timing (see _ate_fitted_offset).
         out["ate_fitted_time_offset"] = _ate_fitted_offset(res.t_s, res.poses, seq.truth_t, seq.truth)
         out["odometry_ate_fitted_time_offset"] = _ate_fitted_offset(res.t_s, odo, seq.truth_t, seq.truth)
@@ -388,13 +395,17 @@ def evaluate(seq: Sequence, res: RunResult) -> dict[str, Any]:
     return out
 
 
-def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig) -> dict[str, Any]:
-    """Localize mode: when the cloud converged, and the pose error after it against a reference.
+def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig,
+                        reference: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
+    """Localize mode: when the cloud converged, and the pose error after it.
 
-    The reference for scan k is the best scan match on the known map near the estimate
-    (:func:`mazebot.slam.evaluate.best_match`: an exhaustive search of the likelihood-field score over
-    ±0.5 m and ±0.25 rad, then Gauss–Newton refinement); the logs have no ground truth. Scans whose best
-    match lies on the window's edge have no reference there and are counted as ambiguous instead.
+    ``after_convergence`` is a local check only: the reference for scan k is the best scan match on the
+    known map near the estimate (:func:`mazebot.slam.evaluate.best_match`: an exhaustive search of the
+    likelihood-field score over ±0.5 m and ±0.25 rad, then Gauss–Newton refinement). It says how well the
+    estimate sits on the map where it is, not whether it is in the right place: a cloud converged on the
+    wrong corridor scores as well. ``vs_reference`` (with ``reference``, a trajectory in the map's frame,
+    e.g. a run from a known start) is the position and heading error against it, without alignment.
+    Scans whose best match lies on the window's edge have no local reference and count as ambiguous.
     """
     from ..slam.evaluate import best_match
     from ..slam.sensor_model import LikelihoodField
@@ -406,7 +417,7 @@ def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig) ->
     if slam.converged_at is None:
         return out
     k0 = int(slam.converged_at)
-    field = LikelihoodField(grid, cfg.sensor)
+    field = LikelihoodField(grid, cfg.sensor, occupied_min=cfg.localize.map_occupied_above)
     errs_xy, errs_th = [], []
     ambiguous = 0
     stride = max(1, (len(res.updates) - k0) // 200)
@@ -424,7 +435,25 @@ def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig) ->
                       "xy_err_p95_m": float(np.percentile(a, 95)), "theta_err_mean_rad": float(b.mean()),
                       "theta_err_p95_rad": float(np.percentile(b, 95))})
     out["after_convergence"] = after
+    if reference is not None:
+        out["vs_reference"] = _vs_reference(res.t_s[k0:], res.poses[k0:], *reference)
     return out
+
+
+def _vs_reference(t: np.ndarray, est: np.ndarray, ref_t: np.ndarray, ref: np.ndarray) -> dict[str, Any]:
+    """Errors of ``est`` against ``ref`` (same frame, no alignment) where the reference covers them."""
+    from ..geometry import interpolate_poses
+
+    inside = (t >= ref_t[0]) & (t <= ref_t[-1])
+    if not inside.any():
+        return {"n": 0}
+    r = interpolate_poses(t[inside], ref_t, ref)
+    e = est[inside]
+    dxy = np.hypot(e[:, 0] - r[:, 0], e[:, 1] - r[:, 1])
+    dth = np.abs(np.remainder(e[:, 2] - r[:, 2] + math.pi, 2 * math.pi) - math.pi)
+    return {"n": int(dxy.size), "xy_err_median_m": float(np.median(dxy)), "xy_err_p95_m": float(np.percentile(dxy, 95)),
+            "xy_err_max_m": float(dxy.max()), "frac_over_0_5m": float(np.mean(dxy > 0.5)),
+            "theta_err_median_rad": float(np.median(dth)), "theta_err_p95_rad": float(np.percentile(dth, 95))}
 
 
 # ---------------------------------------------------------------------------------------------- command
@@ -466,6 +495,11 @@ def register(sub: Any) -> None:
     p.add_argument("--sync", default="auto", metavar="auto|off|SECONDS",
                    help="LCM logs: odometry-lidar lag (auto: measured from turning scans, see mazebot.slam.sync)")
     p.add_argument("--max-scans", type=positive_int, default=None, help="process only the first N scans")
+    p.add_argument("--initial-pose", default=None, metavar="X,Y,THETA",
+                   help="start pose in the map frame (localize: track from it instead of a global start)")
+    p.add_argument("--reference", default=None, metavar="FILE.tum",
+                   help="localize: a trajectory in the map's frame (e.g. a run with --initial-pose) to measure "
+                        "the pose error after convergence against")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_slam)
 
@@ -492,6 +526,27 @@ def _apply_sync(seq: Sequence, cfg: SlamConfig, sync: str) -> dict[str, Any]:
     return {"mode": "given", "lag_s": lag, "applied": True}
 
 
+def _parse_pose(s: str) -> np.ndarray:
+    try:
+        v = [float(x) for x in s.split(",")]
+    except ValueError:
+        raise ConfigError(f"--initial-pose: expected X,Y,THETA (metres, radians), got {s!r}") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise ConfigError(f"--initial-pose: expected three finite numbers X,Y,THETA, got {s!r}")
+    return np.array(v)
+
+
+def _read_reference(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    from ..io.tum import read_tum
+
+    if not path.exists():
+        raise file_error(LogFormatError, path, "no such file")
+    t, poses = read_tum(path)
+    if len(t) < 2:
+        raise file_error(LogFormatError, path, "a reference trajectory needs at least two poses")
+    return t, poses
+
+
 def _parse_noise(s: str | None) -> tuple[float, float, float]:
     if s is None:
         return CARMEN_NOISE
@@ -507,7 +562,8 @@ def _parse_noise(s: str | None) -> tuple[float, float, float]:
 def run_log(log: str | Path, out: str | Path, *, mode: str | None = None, map_path: str | None = None,
             particles: int | None = None, seed: int = 0, sensor: str | None = None, refine: bool = True,
             odom_noise: str | None = None, odometry: str = "auto", sync: str = "auto",
-            max_scans: int | None = None, progress: bool = False) -> dict[str, Any]:
+            max_scans: int | None = None, progress: bool = False, initial_pose: str | None = None,
+            reference: str | None = None) -> dict[str, Any]:
     """The whole ``mazebot slam`` job; returns the summary (also written to ``out/summary.json``)."""
     from ..io.atomic import atomic_write_json
     from ..io.mapfile import write_map
@@ -526,6 +582,8 @@ def run_log(log: str | Path, out: str | Path, *, mode: str | None = None, map_pa
     elif map_path:
         grid = load_map(Path(map_path))
     cfg = build_config(fmt, m, particles, sensor, refine)
+    start = _parse_pose(initial_pose) if initial_pose is not None else None
+    ref = _read_reference(Path(reference)) if reference is not None else None
     if fmt == "carmen":
         # The synthetic odometry's noise is known exactly: the action model uses the same constants.
         k1, k2, krt = _parse_noise(odom_noise)
@@ -548,7 +606,7 @@ def run_log(log: str | Path, out: str | Path, *, mode: str | None = None, map_pa
     rng = np.random.default_rng(seed)
     bar = _Progress(len(seq.scans), path.name) if progress else None
     try:
-        res = run(seq, cfg, rng, grid=grid, keep_scans=(m is SlamMode.LOCALIZE),
+        res = run(seq, cfg, rng, grid=grid, keep_scans=(m is SlamMode.LOCALIZE), initial_pose=start,
                   progress=bar.update if bar else None)
     finally:
         if bar:
@@ -580,7 +638,11 @@ def run_log(log: str | Path, out: str | Path, *, mode: str | None = None, map_pa
     }
     summary.update(evaluate(seq, res))
     if m is SlamMode.LOCALIZE:
-        summary["localization"] = localization_report(res, final_grid, cfg)
+        summary["localization"] = localization_report(res, final_grid, cfg, ref)
+    if start is not None:
+        summary["initial_pose"] = [float(v) for v in start]
+    if reference is not None:
+        summary["reference"] = str(reference)
     _render(outdir / "map.png", final_grid, res, seq, summary)
     summary["wall_s"] = time.perf_counter() - t0
     atomic_write_json(outdir / "summary.json", summary)
@@ -633,7 +695,7 @@ def cmd_slam(args: argparse.Namespace) -> int:
         s = run_log(args.log, args.out, mode=args.mode, map_path=args.map, particles=args.particles, seed=args.seed,
                     sensor=args.sensor_model, refine=not args.no_refine, odom_noise=args.odom_noise,
                     odometry=args.odometry, sync=args.sync, max_scans=args.max_scans,
-                    progress=not args.no_progress and sys.stderr.isatty())
+                    initial_pose=args.initial_pose, reference=args.reference, progress=not args.no_progress and sys.stderr.isatty())
     except OSError as e:
         raise InputError(f"{args.log}: {e.strerror or e}") from None
     line = (f"{Path(args.log).name}: {s['scans_processed']}/{s['scans']} scans, {s['mode']}, "
@@ -644,11 +706,17 @@ def cmd_slam(args: argparse.Namespace) -> int:
     if s.get("ate_truth_synced") and s.get("odometry_ate_truth_synced"):
         line += (f"; truth {s['truth_lag']['lag_s']:+.3f} s late: ATE {s['ate_truth_synced']['rmse_m']:.4f} m "
                  f"(odometry {s['odometry_ate_truth_synced']['rmse_m']:.4f} m)")
+        if s.get("perfect_estimate_ate"):
+            line += f"; a perfect estimate scores {s['perfect_estimate_ate']['rmse_m']:.4f} m on the raw stamps"
     if s.get("relations"):
         line += f", relation error {s['relations']['trans_mean_m']:.4f} m"
     loc = s.get("localization")
     if loc:
         line += f", converged at update {loc.get('converged_at_update')}"
+        vs = loc.get("vs_reference")
+        if vs and vs.get("n"):
+            line += (f" (then {vs['xy_err_median_m']:.3f} m median, {vs['xy_err_p95_m']:.3f} m p95 from the reference, "
+                     f"{vs['frac_over_0_5m']:.1%} over 0.5 m)")
     print(line)
     print(f"  -> {Path(args.out) / 'summary.json'}")
     damage = s["input"].get("damage")

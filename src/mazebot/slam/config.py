@@ -264,12 +264,42 @@ class LocalizeConfig:
     # 20000 particles over a building leave ~0.3 m and ~10 degrees between neighbours, wider than the
     # sensor model's sigma: without the steps the particle nearest the truth scores like a random one.
     global_refine_iterations: int = 4
+    # Global search (mazebot.slam.global_search): a global start is decided by scoring the last metres of
+    # scans, chained by odometry, over the whole map, not by the cloud's spread: on robotdata1 the
+    # spread test fired after 0.2 m of travel on a cluttered room that fits single scans better than the
+    # true corridor does (and after each of its 3 relocalizations, again on a wrong place).
+    global_search: bool = True
+    search_every: int = 10  # filter updates between searches
+    search_min_travel_m: float = 2.0  # travel since the global start before the first search
+    search_max_travel_m: float = 6.0  # the window: scans of at most the last metres (odometry drift grows)
+    search_scans: int = 30  # scans of the window in the cloud (evenly spaced)
+    search_beams: int = 30  # beams per scan in the cloud
+    search_step_m: float = 0.4  # the lattice over the free cells; the coarse field's sigma
+    search_step_rad: float = 0.087  # 5 degrees
+    # Decided when the best pose's mean per-beam log-likelihood beats the best pose elsewhere (1 m or
+    # 0.5 rad away) by this much, fits at least as well as the lost test demands, and agrees with the
+    # previous search (moved by odometry) within 0.5 m and 0.25 rad. On robotdata1 a single viewpoint
+    # (0.2 m of travel) gave a wrong answer with margin 0.17; after 3 m of travel the right one had 0.15.
+    search_margin: float = 0.1
+    search_seed_std_m: float = 0.05  # the tracking cloud started on a decided search
+    search_seed_std_rad: float = 0.02
+    # Localize mode refines the pose to the posterior mode of scan x cloud (refine.prior), whatever
+    # refine.prior says for full SLAM. On a given map the cloud's spread is the real uncertainty, and
+    # without it a corridor lets the refinement slide the pose along its axis: on robotdata1, two runs
+    # without the prior parted by 3.4 m after the corridor's west end; with it (or without refinement)
+    # they agree to 5 cm over the whole log.
+    refine_prior: bool = True
     # Where a given map keeps its surfaces: this many cells in front of its occupied cells' centres,
     # along the normal (beams are scored that far behind their endpoints, as the mapping's
     # hit_offset_cells does for maps this SLAM builds). 0: a map made by marking the cell that holds each
     # endpoint (the Wean map, CARMEN's and botlab's maps). On the Wean logs 0.5 (the SLAM's own rule, wrongly
     # applied to a foreign map) took robotdata3's median error after convergence from 0.03 m to 0.09 m.
     map_surface_cells: float = 0.0
+    # A given map's cell is an obstacle for the sensor model when its log-odds exceed this. 0 is the
+    # MBot's rule (its maps hold walls seen a few times at 1..19). A building map drawn with
+    # probabilities (the Wean map) holds its unobserved interiors near P = 0.5, slightly above: counted as
+    # obstacles, they are blobs in which every endpoint scores as a perfect fit (see wean_profile).
+    map_occupied_above: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -326,4 +356,7 @@ def wean_profile(base: SlamConfig | None = None) -> SlamConfig:
         # 10 cm cells and a rougher map (hand-made probabilities): a wider endpoint spread.
         sensor=dataclasses.replace(b.sensor, sigma_hit_m=0.1, max_dist_m=0.5),
         mapping=dataclasses.replace(b.mapping, meters_per_cell=0.1, max_range_m=20.0),
+        # The map's unobserved interiors (rooms never entered) hold P(occupied) 0.52-0.65: not walls. An
+        # obstacle is P > 0.78 (log-odds 20 on its 16-per-nat scale), the mirror of free_max_odds' P < 0.22.
+        localize=dataclasses.replace(b.localize, map_occupied_above=20),
     )

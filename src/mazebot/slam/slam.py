@@ -32,6 +32,7 @@ from ..geometry import compose, relative, wrap_angle
 from ..grid import OccupancyGrid
 from . import action_model
 from .config import SensorModelKind, SlamConfig, SlamMode
+from .global_search import SearchResult, global_search, search_fields, trajectory_cloud
 from .mapping import centered_spec, extend_hits, grown_spec, regrid, update_map
 from .particle_filter import (
     effective_sample_size,
@@ -134,7 +135,8 @@ class Slam:
         self.grid: OccupancyGrid | None = grid.copy() if grid is not None else None
         self.field: LikelihoodField | None = None
         if self.grid is not None and self.mode is not SlamMode.MAP:
-            self.field = LikelihoodField(self.grid, config.sensor)
+            above = config.localize.map_occupied_above if self.mode is SlamMode.LOCALIZE else 0
+            self.field = LikelihoodField(self.grid, config.sensor, occupied_min=above)
         self.sensor = SensorModel(config.sensor)
         self.initial_pose = None if initial_pose is None else np.asarray(initial_pose, dtype=np.float64).reshape(3)
         self.particles = np.zeros((0, 3))
@@ -156,6 +158,14 @@ class Slam:
         self.converged_at: int | None = None  # update count when the cloud last (re)converged
         self.first_converged_at: int | None = None
         self.global_init = False
+        # Global search (localize mode): the scans since the last global start and its state.
+        self._search_odom: list[FloatArray] = []
+        self._search_ends: list[FloatArray] = []
+        self._search_travel: list[float] = []  # odometry path length at each buffered scan (m)
+        self._search_prev: tuple[FloatArray, FloatArray] | None = None  # (best pose, odometry) of the last search
+        self._search_fields: tuple[LikelihoodField, LikelihoodField] | None = None
+        self.search_runs = 0
+        self.last_search: SearchResult | None = None
         self._w_slow = math.nan
         self._w_fast = math.nan
         self._lost_count = 0
@@ -185,6 +195,10 @@ class Slam:
             n = max(n, self.cfg.localize.global_particles)
             self.particles = self._free_cell_poses(n)
             self.global_init = True
+            self._search_odom.clear()
+            self._search_ends.clear()
+            self._search_travel.clear()
+            self._search_prev = None
             self.converged = False
         else:
             self.particles = np.repeat(pose.reshape(1, 3), n, axis=0)
@@ -325,7 +339,7 @@ class Slam:
                 and (not mode_localize or self.converged):
             _, rends = self._beams(scan, cfg.refine.beams)
             prior = None
-            if cfg.refine.prior:
+            if cfg.refine.prior or (mode_localize and cfg.localize.refine_prior):
                 prior = self._cloud_covariance(w, pose)
             # The scan's weight in the filter: beams / beam_correlation independent measurements.
             per = max(1.0, rends.shape[0] * cfg.sensor.beam_correlation / max(1, m))
@@ -369,13 +383,23 @@ class Slam:
         inject = self._injection_fraction() if mode_localize else 0.0
         n_target = self.particles.shape[0]
         if mode_localize and self.global_init and not self.converged:
-            sp_m, sp_r = spread(self.particles, w)
-            if sp_m < cfg.localize.converged_std_m and sp_r < cfg.localize.converged_std_rad:
-                self.converged = True
-                self.converged_at = self.updates
-                if self.first_converged_at is None:
-                    self.first_converged_at = self.updates
-                n_target = cfg.filter.particles
+            if cfg.localize.global_search:
+                found = self._search(odom, scan)
+                if found is not None:
+                    # The search decided: start a tracking cloud on its pose.
+                    self._converge()
+                    self.particles = self._cloud_at(found, cfg.filter.particles)
+                    self.log_w = np.zeros(self.particles.shape[0])
+                    self.pose = pose = found
+                    self._pose_at_prev = pose.copy()
+                    n_target = self.particles.shape[0]
+                    w = np.full(n_target, 1.0 / n_target)
+                    ess = float(n_target)
+            else:
+                sp_m, sp_r = spread(self.particles, w)
+                if sp_m < cfg.localize.converged_std_m and sp_r < cfg.localize.converged_std_rad:
+                    self._converge()
+                    n_target = cfg.filter.particles
         if ess < cfg.filter.resample_ess_fraction * self.particles.shape[0] or n_target != self.particles.shape[0] \
                 or inject > 0:
             idx = low_variance_resample(w, self.rng, n_target)
@@ -396,7 +420,7 @@ class Slam:
         seconds["resample"] += t4 - t3
 
         if mode_localize and not self.converged and not self.global_init:
-            self.converged = True
+            self._converge()  # a given start pose: tracking from the first scan
         if mode_localize and self._lost_count >= cfg.localize.lost_updates and cfg.localize.recovery:
             # Several scans in a row fit badly: start over from the whole free space.
             self._init_particles(None)
@@ -406,6 +430,59 @@ class Slam:
         if self.mode is SlamMode.FULL:
             self._integrate(pose, scan, seconds)
         return self._result(scan.t_s, True, refined, resampled, ess, mean_ll, seconds)
+
+    def _converge(self) -> None:
+        self.converged = True
+        self.converged_at = self.updates
+        if self.first_converged_at is None:
+            self.first_converged_at = self.updates
+
+    def _cloud_at(self, pose: FloatArray, n: int) -> FloatArray:
+        """``n`` particles around ``pose``: the search's lattice and refinement leave a few centimetres."""
+        lc = self.cfg.localize
+        out = np.repeat(pose.reshape(1, 3), n, axis=0)
+        out[:, :2] += self.rng.normal(0.0, lc.search_seed_std_m, size=(n, 2))
+        out[:, 2] = wrap_angle(out[:, 2] + self.rng.normal(0.0, lc.search_seed_std_rad, size=n))
+        return out
+
+    def _search(self, odom: FloatArray, scan: LocalScan) -> FloatArray | None:
+        """Buffer this scan; every ``search_every`` updates after enough travel, search the whole map
+        (:mod:`~mazebot.slam.global_search`). Returns the current pose when the search is decisive."""
+        lc = self.cfg.localize
+        assert self.grid is not None
+        travel = 0.0
+        if self._search_odom:
+            prev = self._search_odom[-1]
+            travel = self._search_travel[-1] + math.hypot(odom[0] - prev[0], odom[1] - prev[1])
+        _, ends = self._beams(scan, lc.search_beams)
+        self._search_odom.append(odom.copy())
+        self._search_ends.append(ends)
+        self._search_travel.append(travel)
+        if travel < lc.search_min_travel_m or (len(self._search_odom) - 1) % lc.search_every:
+            return None
+        tr = np.asarray(self._search_travel)
+        first = int(np.searchsorted(tr, travel - lc.search_max_travel_m))
+        ks = np.unique(np.linspace(first, len(tr) - 1, lc.search_scans).round().astype(np.int64))
+        cloud = trajectory_cloud(odom, np.asarray(self._search_odom)[ks], [self._search_ends[k] for k in ks])
+        if self._search_fields is None:
+            self._search_fields = search_fields(self.grid, self.cfg.sensor, lc.map_occupied_above, lc.search_step_m)
+        res = global_search(cloud, self.grid, self.cfg.sensor, free_max_odds=lc.free_max_odds,
+                            occupied_above=lc.map_occupied_above, coarse_step_m=lc.search_step_m,
+                            angle_step_rad=lc.search_step_rad, fields=self._search_fields)
+        self.search_runs += 1
+        self.last_search = res
+        if res is None:
+            return None
+        agrees = False
+        if self._search_prev is not None:
+            expect = compose(self._search_prev[0], relative(self._search_prev[1], odom))
+            agrees = (math.hypot(expect[0] - res.pose[0], expect[1] - res.pose[1]) < 0.5
+                      and abs(math.remainder(expect[2] - res.pose[2], 2 * math.pi)) < 0.25)
+        self._search_prev = (res.pose.copy(), odom.copy())
+        lost_level = 0.5 * math.log(self.cfg.sensor.p_floor)
+        if agrees and res.margin >= lc.search_margin and res.score >= lost_level:
+            return res.pose.copy()
+        return None
 
     def _cloud_covariance(self, w: FloatArray, mean: FloatArray) -> FloatArray:
         """Weighted covariance (3, 3) of the particles about ``mean`` (theta wrapped), with the floors."""
@@ -478,6 +555,7 @@ class Slam:
             "map_grows": self.map_grows,
             "relocalizations": self.relocalizations,
             "injected_particles": self.injected,
+            "global_searches": self.search_runs,
             "converged": self.converged,
             "converged_at_update": self.converged_at,
             "first_converged_at_update": self.first_converged_at,
