@@ -259,8 +259,10 @@ class LocalizeConfig:
     # MBot's miss_odds 1; it keeps particles out of the half-seen space behind walls of a building map
     # (the Wean map's grey areas) and out of barely observed cells of a SLAM map.
     free_max_odds: int = -20
-    # Global localization: each particle takes this many Gauss-Newton steps towards its nearest fit
-    # before weighting, until the cloud converges (a scan-matching proposal; see refine_particles).
+    # Global localization without global_search (below): each particle takes this many Gauss-Newton
+    # steps towards its nearest fit before weighting, until the cloud converges (a scan-matching
+    # proposal; see refine_particles). With the search deciding convergence the steps are not needed
+    # (they were 90% of robotdata1's time: 9x real time with them, 19-55x without).
     # 20000 particles over a building leave ~0.3 m and ~10 degrees between neighbours, wider than the
     # sensor model's sigma: without the steps the particle nearest the truth scores like a random one.
     global_refine_iterations: int = 4

@@ -316,7 +316,7 @@ class Slam:
         origins, ends = self._beams(scan, cfg.sensor.beams)
         m = ends.shape[0]
         if (self.mode is SlamMode.LOCALIZE and self.global_init and not self.converged and self.field is not None
-                and cfg.localize.global_refine_iterations > 0):
+                and cfg.localize.global_refine_iterations > 0 and not cfg.localize.global_search):
             self.particles = refine_particles(self.particles, ends, self.field, cfg.localize.global_refine_iterations)
         t1 = time.perf_counter()
         seconds["predict"] += t1 - t0
