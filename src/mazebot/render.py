@@ -42,8 +42,10 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 120) -> None:
 
 def render_grid_png(grid: OccupancyGrid, path: str | os.PathLike[str], *, title: str = "",
                     trajectories: Sequence[tuple[str, np.ndarray]] = (),
-                    points: Sequence[tuple[str, np.ndarray]] = ()) -> None:
-    """Render a grid with optional labelled trajectories ``(M, 2+)`` and point sets ``(K, 2)`` to PNG."""
+                    points: Sequence[tuple[str, np.ndarray]] = (),
+                    bounds: tuple[float, float, float, float] | None = None) -> None:
+    """Render a grid with optional labelled trajectories ``(M, 2+)`` and point sets ``(K, 2)`` to PNG
+    (``bounds``: x0, x1, y0, y1 of the view in metres; default the whole grid)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 7))
     ax.imshow(grid_image(grid), extent=grid.spec.extent, interpolation="nearest")
@@ -62,4 +64,7 @@ def render_grid_png(grid: OccupancyGrid, path: str | os.PathLike[str], *, title:
     if title:
         ax.set_title(title, fontsize=10)
     ax.set_aspect("equal")
+    if bounds is not None:
+        ax.set_xlim(bounds[0], bounds[1])
+        ax.set_ylim(bounds[2], bounds[3])
     save_figure(fig, path)

@@ -643,17 +643,27 @@ def run_log(log: str | Path, out: str | Path, *, mode: str | None = None, map_pa
         summary["initial_pose"] = [float(v) for v in start]
     if reference is not None:
         summary["reference"] = str(reference)
-    _render(outdir / "map.png", final_grid, res, seq, summary)
+    _render(outdir / "map.png", final_grid, res, seq, summary, ref)
     summary["wall_s"] = time.perf_counter() - t0
     atomic_write_json(outdir / "summary.json", summary)
     return summary
 
 
-def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summary: dict[str, Any]) -> None:
+def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summary: dict[str, Any],
+            reference: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     from ..metrics import associate, umeyama_se2
     from ..render import render_grid_png
 
     trajs: list[tuple[str, np.ndarray]] = [("SLAM", res.poses)]
+    points: list[tuple[str, np.ndarray]] = []
+    loc = summary.get("localization")
+    if loc and loc.get("converged_at_update") and int(loc["converged_at_update"]) > 1:
+        # A global start: before convergence the estimate is the mean of a cloud spread over the map.
+        k = min(int(loc["converged_at_update"]), len(res.poses)) - 1
+        trajs = [("cloud mean, before convergence", res.poses[: k + 1]), ("localized", res.poses[k:])]
+        points = [(f"converged (scan {k + 1})", res.poses[k : k + 1, :2])]
+    if reference is not None:
+        trajs.insert(0, ("reference", reference[1]))  # under the estimate
     if seq.truth is not None and seq.truth_t is not None:
         e, r = associate(res.t_s, res.poses, seq.truth_t, seq.truth)
         if len(e) >= 2:
@@ -664,7 +674,13 @@ def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summa
     title = f"{seq.name}: {summary['mode']}"
     if ate:
         title += f", ATE {ate['rmse_m']:.3f} m"
-    render_grid_png(grid, png, title=title, trajectories=trajs)
+    bounds = None
+    if summary["mode"] == "localize" and len(res.poses):
+        # A building map: show the part the robot was in (5 m around everything drawn).
+        xy = np.concatenate([t[:, :2] for _, t in trajs])
+        lo, hi = xy.min(axis=0) - 5.0, xy.max(axis=0) + 5.0
+        bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+    render_grid_png(grid, png, title=title, trajectories=trajs, points=points, bounds=bounds)
 
 
 class _Progress:
