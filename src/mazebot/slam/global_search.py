@@ -181,10 +181,16 @@ def global_search(cloud: ArrayLike, grid: OccupancyGrid, sensor: SensorModelConf
     return SearchResult(best, float(s_final[i]), runner, s_runner, int(cand.shape[0]), int(pts.shape[0]))
 
 
+def coarse_field(grid: OccupancyGrid, sensor: SensorModelConfig, occupied_above: int = 0,
+                 coarse_step_m: float = 0.4) -> LikelihoodField:
+    """The lattice's likelihood field of ``grid``: sigma = the lattice step, cut off at three sigma."""
+    cfg = dataclasses.replace(sensor, sigma_hit_m=coarse_step_m, max_dist_m=3 * coarse_step_m)
+    return LikelihoodField(grid, cfg, occupied_min=occupied_above)
+
+
 def search_fields(grid: OccupancyGrid, sensor: SensorModelConfig, occupied_above: int = 0,
                   coarse_step_m: float = 0.4) -> tuple[LikelihoodField, LikelihoodField]:
-    """The coarse (sigma = the lattice step) and sharp (the filter's) likelihood fields of ``grid``."""
-    coarse_cfg = dataclasses.replace(sensor, sigma_hit_m=coarse_step_m, max_dist_m=3 * coarse_step_m)
-    return (LikelihoodField(grid, coarse_cfg, occupied_min=occupied_above),
+    """The coarse (see :func:`coarse_field`) and sharp (the filter's) likelihood fields of ``grid``."""
+    return (coarse_field(grid, sensor, occupied_above, coarse_step_m),
             LikelihoodField(grid, sensor, occupied_min=occupied_above))
 

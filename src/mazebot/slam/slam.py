@@ -32,7 +32,7 @@ from ..geometry import compose, relative, wrap_angle
 from ..grid import OccupancyGrid
 from . import action_model
 from .config import SensorModelKind, SlamConfig, SlamMode
-from .global_search import SearchResult, global_search, search_fields, trajectory_cloud
+from .global_search import SearchResult, coarse_field, global_search, trajectory_cloud
 from .mapping import centered_spec, extend_hits, grown_spec, regrid, update_map
 from .particle_filter import (
     effective_sample_size,
@@ -163,7 +163,8 @@ class Slam:
         self._search_ends: list[FloatArray] = []
         self._search_travel: list[float] = []  # odometry path length at each buffered scan (m)
         self._search_prev: tuple[FloatArray, FloatArray] | None = None  # (best pose, odometry) of the last search
-        self._search_fields: tuple[LikelihoodField, LikelihoodField] | None = None
+        self._search_coarse: LikelihoodField | None = None
+        self._search_count = 0  # scans buffered since the global start
         self.search_runs = 0
         self.last_search: SearchResult | None = None
         self._w_slow = math.nan
@@ -199,6 +200,7 @@ class Slam:
             self._search_ends.clear()
             self._search_travel.clear()
             self._search_prev = None
+            self._search_count = 0
             self.converged = False
         else:
             self.particles = np.repeat(pose.reshape(1, 3), n, axis=0)
@@ -458,17 +460,22 @@ class Slam:
         self._search_odom.append(odom.copy())
         self._search_ends.append(ends)
         self._search_travel.append(travel)
-        if travel < lc.search_min_travel_m or (len(self._search_odom) - 1) % lc.search_every:
+        self._search_count += 1
+        # Keep the window only: the scans of the last search_max_travel_m metres.
+        first = int(np.searchsorted(np.asarray(self._search_travel), travel - lc.search_max_travel_m))
+        if first:
+            del self._search_odom[:first], self._search_ends[:first], self._search_travel[:first]
+        if travel < lc.search_min_travel_m or (self._search_count - 1) % lc.search_every:
             return None
-        tr = np.asarray(self._search_travel)
-        first = int(np.searchsorted(tr, travel - lc.search_max_travel_m))
-        ks = np.unique(np.linspace(first, len(tr) - 1, lc.search_scans).round().astype(np.int64))
+        n = len(self._search_odom)
+        ks = np.unique(np.linspace(0, n - 1, lc.search_scans).round().astype(np.int64))
         cloud = trajectory_cloud(odom, np.asarray(self._search_odom)[ks], [self._search_ends[k] for k in ks])
-        if self._search_fields is None:
-            self._search_fields = search_fields(self.grid, self.cfg.sensor, lc.map_occupied_above, lc.search_step_m)
+        assert self.field is not None
+        if self._search_coarse is None:
+            self._search_coarse = coarse_field(self.grid, self.cfg.sensor, lc.map_occupied_above, lc.search_step_m)
         res = global_search(cloud, self.grid, self.cfg.sensor, free_max_odds=lc.free_max_odds,
                             occupied_above=lc.map_occupied_above, coarse_step_m=lc.search_step_m,
-                            angle_step_rad=lc.search_step_rad, fields=self._search_fields)
+                            angle_step_rad=lc.search_step_rad, fields=(self._search_coarse, self.field))
         self.search_runs += 1
         self.last_search = res
         if res is None:
