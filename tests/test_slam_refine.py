@@ -120,3 +120,73 @@ def test_prior_pulls_towards_its_mean():
     assert abs(free.pose[0] - truth[0]) < 0.015
     assert abs(tight.pose[0] - start[0]) < abs(free.pose[0] - start[0]) / 3  # held near the prior's mean
     np.testing.assert_allclose(loose.pose, free.pose, atol=2e-3)
+
+
+def twin_judge(pose, origins, pts, dist, cells, spec, thr, margin):
+    """Plain-numpy twin of refine._judge_endpoints: (inliers, outliers)."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    h, w = dist.shape
+    res = spec.meters_per_cell
+
+    def cell(px, py):
+        fx, fy = (px - spec.origin_x) / res, (py - spec.origin_y) / res
+        if 0 <= fx < w and 0 <= fy < h:
+            return int(fy), int(fx)
+        return None
+
+    n_in = n_out = 0
+    for (oxr, oyr), (exr, eyr) in zip(origins, pts, strict=True):
+        ox, oy = x + c * oxr - s * oyr, y + s * oxr + c * oyr
+        ex, ey = x + c * exr - s * eyr, y + s * exr + c * eyr
+        k = cell(ex, ey)
+        if k is not None and dist[k] < thr:
+            n_in += 1
+        elif k is not None and cells[k] < 0:
+            n_out += 1
+        else:
+            length = math.hypot(ex - ox, ey - oy)
+            if length <= margin:
+                continue
+            ts = np.arange(0.0, length - margin, 0.5 * res)
+            for t in ts:
+                k2 = cell(ox + (ex - ox) / length * t, oy + (ey - oy) / length * t)
+                if k2 is not None and cells[k2] > 0:
+                    n_out += 1
+                    break
+    return n_in, n_out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-2.5, 2.5), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi), st.floats(-1.0, 1.0),
+       st.floats(-1.0, 1.0), st.floats(-0.5, 0.5))
+def test_judge_kernel_matches_twin(x, y, th, dx, dy, dth):
+    from mazebot.slam.refine import _judge_endpoints
+
+    # Endpoints seen from (x, y, th) but judged at a pose moved by (dx, dy, dth): many land beyond the
+    # walls (unknown space, through a wall) or in free space.
+    pts = scan_points([x, y, th])
+    origins = np.zeros_like(pts)
+    pose = np.array([x + dx, y + dy, th + dth])
+    out = np.zeros(2, dtype=np.int64)
+    s = GRID.spec
+    _judge_endpoints(*pose, origins, pts, FIELD.dist, GRID.cells, s.origin_x, s.origin_y, s.meters_per_cell, 0.1, 0.15, out)
+    assert tuple(out) == twin_judge(pose, origins, pts, FIELD.dist, GRID.cells, s, 0.1, 0.15)
+
+
+def test_known_inlier_fraction_tells_a_wrong_pose():
+    from mazebot.slam.refine import known_inlier_fraction
+
+    pose = np.array([0.5, -0.8, 0.3])
+    pts = scan_points(pose)
+    o = np.zeros_like(pts)
+    good, judged = known_inlier_fraction(pose, o, pts, FIELD, GRID.cells, 0.1, 0.15)
+    assert good > 0.95 and judged == pts.shape[0]
+    bad, _ = known_inlier_fraction(pose + np.array([0.1, 0.5, math.pi / 2]), o, pts, FIELD, GRID.cells, 0.1, 0.15)
+    assert bad < 0.5
+    # Endpoints in unknown space that no ray reached through a wall are not judged: an empty map judges nothing.
+    from mazebot.grid import OccupancyGrid
+
+    empty = OccupancyGrid(GRID.spec, np.zeros_like(GRID.cells))
+    frac, n = known_inlier_fraction(pose, o, pts, LikelihoodField(empty, SensorModelConfig()), empty.cells, 0.1, 0.15)
+    assert (frac, n) == (1.0, 0)

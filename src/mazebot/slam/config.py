@@ -231,6 +231,25 @@ class RefineConfig:
     search_step_xy_m: float = 0.05
     search_half_rad: float = 0.35
     search_step_rad: float = 0.02
+    # Full SLAM, lost: when fewer than this fraction of the endpoints that the map can judge (near an
+    # obstacle, or in known free space) fit after the search, the pose is wrong by more than the search
+    # window (a kidnap). The scan is then not mapped (one mapped scan at a wrong pose makes the next
+    # ones fit it), and the scans since are searched over the whole map (slam.global_search, the
+    # localize mode's settings) until one pose fits by the localize mode's margin better than the pose
+    # held and than any pose elsewhere, twice in a row. In the explore runs the lowest fraction of a
+    # scan was 0.98; the kidnap's first scan, 0.57.
+    relocalize: bool = True
+    relocalize_below_inliers: float = 0.8
+    relocalize_min_judged: int = 30
+    # ... and when the scan also disagrees with the previous one moved by odometry: under this fraction
+    # of its endpoints within 0.1 m of the previous scan's. A kidnap breaks that agreement (the maze
+    # kidnap's first scan: 0.67; the explore runs' lowest 0.97, 2017-12-08's 0.80); a loop that brings
+    # a drifted robot back to old walls does not, and without this test ACES lost 433 scans' mapping.
+    relocalize_below_agreement: float = 0.75
+    # An episode without a verdict after this many scans ends at the held pose, mapping again: in a
+    # building whose loops bring the robot back with more drift than the search window holds, the
+    # old map and the new scans disagree without a kidnap.
+    relocalize_max_scans: int = 8
 
 
 @dataclass(frozen=True, slots=True)

@@ -288,6 +288,73 @@ def inlier_fraction(pose: ArrayLike, points: ArrayLike, field: LikelihoodField, 
     return n / pts.shape[0]
 
 
+@numba.njit(**JIT_FAST)
+def _judge_endpoints(x: float, y: float, th: float, origins: NDArray[np.float64], pts: NDArray[np.float64],
+                     dist: NDArray[np.float32], cells: NDArray[np.int8], origin_x: float, origin_y: float,
+                     res: float, thr: float, margin: float, out: NDArray[np.int64]) -> None:
+    """out = (inliers, outliers): see :func:`known_inlier_fraction`. Rays are sampled every half cell."""
+    h, w = dist.shape
+    c = math.cos(th)
+    s = math.sin(th)
+    inv = 1.0 / res
+    step = 0.5 * res
+    n_in = 0
+    n_out = 0
+    for i in range(pts.shape[0]):
+        ox = x + c * origins[i, 0] - s * origins[i, 1]
+        oy = y + s * origins[i, 0] + c * origins[i, 1]
+        ex = x + c * pts[i, 0] - s * pts[i, 1]
+        ey = y + s * pts[i, 0] + c * pts[i, 1]
+        fx = (ex - origin_x) * inv
+        fy = (ey - origin_y) * inv
+        inside = fx >= 0.0 and fy >= 0.0 and fx < w and fy < h
+        if inside and dist[int(fy), int(fx)] < thr:
+            n_in += 1
+            continue
+        if inside and cells[int(fy), int(fx)] < 0:
+            n_out += 1  # far from any obstacle in known free space
+            continue
+        # In unknown space: an outlier only if the ray went through a wall to get there.
+        length = math.hypot(ex - ox, ey - oy)
+        if length <= margin:
+            continue
+        ux = (ex - ox) / length
+        uy = (ey - oy) / length
+        t = 0.0
+        while t < length - margin:
+            gx = (ox + ux * t - origin_x) * inv
+            gy = (oy + uy * t - origin_y) * inv
+            if gx >= 0.0 and gy >= 0.0 and gx < w and gy < h and cells[int(gy), int(gx)] > 0:
+                n_out += 1
+                break
+            t += step
+    out[0] = n_in
+    out[1] = n_out
+
+
+def known_inlier_fraction(pose: ArrayLike, origins: ArrayLike, points: ArrayLike, field: LikelihoodField,
+                          cells: NDArray[np.int8], thr_m: float, margin_m: float) -> tuple[float, int]:
+    """Inliers among the endpoints that the map can judge: (fraction, count judged).
+
+    An endpoint within ``thr_m`` of an obstacle is an inlier. An outlier is an endpoint farther from
+    obstacles in a cell the map knows to be free (log-odds < 0), or one in unknown space whose ray
+    crossed an occupied cell more than ``margin_m`` before its end (it saw through a wall). Other
+    endpoints in unknown space say nothing: a robot exploring sees new walls there. ``cells`` is the
+    field's grid. With nothing judged the fraction is 1.
+    """
+    p = np.asarray(pose, dtype=np.float64).reshape(3)
+    o = np.ascontiguousarray(np.asarray(origins, dtype=np.float64).reshape(-1, 2))
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    if o.shape != pts.shape:
+        raise ValueError("origins and points must have the same shape")
+    out = np.zeros(2, dtype=np.int64)
+    sp = field.spec
+    _judge_endpoints(float(p[0]), float(p[1]), float(p[2]), o, pts, field.dist, cells, sp.origin_x, sp.origin_y,
+                     sp.meters_per_cell, float(thr_m), float(margin_m), out)
+    judged = int(out[0] + out[1])
+    return (float(out[0]) / judged if judged else 1.0), judged
+
+
 def candidate_grid(pose: ArrayLike, half_xy_m: float, step_xy_m: float, half_th_rad: float,
                    step_th_rad: float) -> FloatArray:
     """All poses (K, 3) on a regular grid centred on ``pose`` (x, y steps ``step_xy_m``, theta ``step_th_rad``)."""

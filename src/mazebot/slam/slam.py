@@ -41,7 +41,7 @@ from .particle_filter import (
     spread,
     weighted_mean_pose,
 )
-from .refine import correlative_search, inlier_fraction, refine_particles, refine_pose
+from .refine import correlative_search, inlier_fraction, known_inlier_fraction, refine_particles, refine_pose
 from .scan import LocalScan, subsample_indices
 from .sensor_model import LikelihoodField, SensorModel
 
@@ -166,6 +166,11 @@ class Slam:
         self._search_coarse: LikelihoodField | None = None
         self._search_count = 0  # scans buffered since the global start
         self.search_runs = 0
+        self.lost_episodes = 0  # full SLAM: runs of scans that fit the map too badly to be mapped
+        self.scans_not_mapped = 0
+        self.lost_gave_up = 0  # episodes that ended without a verdict (relocalize_max_scans)
+        self._prev_scan: tuple[FloatArray, FloatArray] | None = None  # (hit endpoints, odometry)
+        self._this_scan: tuple[FloatArray, FloatArray] | None = None
         self.last_search: SearchResult | None = None
         self._w_slow = math.nan
         self._w_fast = math.nan
@@ -196,11 +201,7 @@ class Slam:
             n = max(n, self.cfg.localize.global_particles)
             self.particles = self._free_cell_poses(n)
             self.global_init = True
-            self._search_odom.clear()
-            self._search_ends.clear()
-            self._search_travel.clear()
-            self._search_prev = None
-            self._search_count = 0
+            self._clear_search()
             self.converged = False
         else:
             self.particles = np.repeat(pose.reshape(1, 3), n, axis=0)
@@ -281,6 +282,8 @@ class Slam:
             self._integrate(self.pose, scan, seconds)
             return self._result(scan.t_s, False, False, False, float(self.particles.shape[0]), math.nan, seconds)
 
+        # The previous scan, for the kidnap test (see _agreement); this one replaces it.
+        self._prev_scan, self._this_scan = self._this_scan, (scan.ends[scan.hit], odom.copy())
         first = self._odom_prev is None
         if first:
             start = self.initial_pose
@@ -303,7 +306,7 @@ class Slam:
         assert self._odom_prev is not None
         if action_model.is_motion_small(self._odom_prev, odom, self.cfg.action):
             self.pose = compose(self._pose_at_prev, relative(self._odom_prev, odom))
-            if self.mode is SlamMode.FULL:
+            if self.mode is SlamMode.FULL and not self._search_odom:  # not while lost (see _filter)
                 self._integrate(self.pose, scan, seconds)
             return self._result(scan.t_s, False, False, False, float(self.particles.shape[0]), math.nan, seconds)
         return self._filter(odom, scan, seconds, predict=True)
@@ -372,6 +375,33 @@ class Slam:
                         refined = True
                         self.particles = compose(self.particles, relative(pose, cand))
                         pose = cand
+        lost_scan = False
+        if self.mode is SlamMode.FULL and cfg.refine.relocalize and self.field is not None and self.grid is not None:
+            jorig, jends = self._beams(scan, cfg.refine.beams)
+            frac, judged = self._judge(pose, jorig, jends)
+            if self._search_odom or (judged >= cfg.refine.relocalize_min_judged
+                                     and frac < cfg.refine.relocalize_below_inliers
+                                     and self._agreement(odom) < cfg.refine.relocalize_below_agreement):
+                # Lost, or still lost: a scan that fits again at the held pose may fit a wrong place (a
+                # maze's walls are on a grid); only the search's verdict ends the episode.
+                if not self._search_odom:
+                    self._search_coarse = None  # a new episode: the map changed since the last
+                    self.lost_episodes += 1
+                self.scans_not_mapped += 1
+                verdict = self._relocalize(odom, scan, pose, jorig, jends)
+                if verdict is None and self._search_count >= cfg.refine.relocalize_max_scans:
+                    self.lost_gave_up += 1
+                    self._clear_search()  # no verdict: map at the held pose again
+                elif verdict is None:
+                    lost_scan = True
+                else:
+                    if math.hypot(verdict[0] - pose[0], verdict[1] - pose[1]) > 0.5 or \
+                            abs(math.remainder(verdict[2] - pose[2], 2 * math.pi)) > 0.25:
+                        self.relocalizations += 1  # elsewhere: jump (else the held pose was right)
+                    self.particles = compose(self.particles, relative(pose, verdict))
+                    pose = verdict
+                    refined = True
+                    self._clear_search()
         t3 = time.perf_counter()
         seconds["refine"] += t3 - t2
 
@@ -429,7 +459,7 @@ class Slam:
             self.relocalizations += 1
             self._lost_count = 0
             self._w_slow = self._w_fast = math.nan
-        if self.mode is SlamMode.FULL:
+        if self.mode is SlamMode.FULL and not lost_scan:
             self._integrate(pose, scan, seconds)
         return self._result(scan.t_s, True, refined, resampled, ess, mean_ll, seconds)
 
@@ -447,11 +477,17 @@ class Slam:
         out[:, 2] = wrap_angle(out[:, 2] + self.rng.normal(0.0, lc.search_seed_std_rad, size=n))
         return out
 
-    def _search(self, odom: FloatArray, scan: LocalScan) -> FloatArray | None:
-        """Buffer this scan; every ``search_every`` updates after enough travel, search the whole map
-        (:mod:`~mazebot.slam.global_search`). Returns the current pose when the search is decisive."""
+    def _clear_search(self) -> None:
+        self._search_odom.clear()
+        self._search_ends.clear()
+        self._search_travel.clear()
+        self._search_prev = None
+        self._search_count = 0
+
+    def _buffer_scan(self, odom: FloatArray, scan: LocalScan) -> float:
+        """Add this scan to the search window (the last ``search_max_travel_m``); returns the travel since
+        the window started (m)."""
         lc = self.cfg.localize
-        assert self.grid is not None
         travel = 0.0
         if self._search_odom:
             prev = self._search_odom[-1]
@@ -461,35 +497,97 @@ class Slam:
         self._search_ends.append(ends)
         self._search_travel.append(travel)
         self._search_count += 1
-        # Keep the window only: the scans of the last search_max_travel_m metres.
         first = int(np.searchsorted(np.asarray(self._search_travel), travel - lc.search_max_travel_m))
         if first:
             del self._search_odom[:first], self._search_ends[:first], self._search_travel[:first]
-        if travel < lc.search_min_travel_m or (self._search_count - 1) % lc.search_every:
-            return None
+        return travel
+
+    def _search_window(self, odom: FloatArray) -> tuple[FloatArray, SearchResult | None, bool]:
+        """Search the whole map with the window's scans: (cloud, result, agrees with the last search)."""
+        lc = self.cfg.localize
+        assert self.grid is not None and self.field is not None
         n = len(self._search_odom)
         ks = np.unique(np.linspace(0, n - 1, lc.search_scans).round().astype(np.int64))
         cloud = trajectory_cloud(odom, np.asarray(self._search_odom)[ks], [self._search_ends[k] for k in ks])
-        assert self.field is not None
+        above = lc.map_occupied_above if self.mode is SlamMode.LOCALIZE else 0
         if self._search_coarse is None:
-            self._search_coarse = coarse_field(self.grid, self.cfg.sensor, lc.map_occupied_above, lc.search_step_m)
-        res = global_search(cloud, self.grid, self.cfg.sensor, free_max_odds=lc.free_max_odds,
-                            occupied_above=lc.map_occupied_above, coarse_step_m=lc.search_step_m,
-                            angle_step_rad=lc.search_step_rad, fields=(self._search_coarse, self.field))
+            self._search_coarse = coarse_field(self.grid, self.cfg.sensor, above, lc.search_step_m)
+        res = global_search(cloud, self.grid, self.cfg.sensor, free_max_odds=lc.free_max_odds, occupied_above=above,
+                            coarse_step_m=lc.search_step_m, angle_step_rad=lc.search_step_rad,
+                            fields=(self._search_coarse, self.field))
         self.search_runs += 1
         self.last_search = res
-        if res is None:
-            return None
         agrees = False
-        if self._search_prev is not None:
+        if res is not None and self._search_prev is not None:
             expect = compose(self._search_prev[0], relative(self._search_prev[1], odom))
             agrees = (math.hypot(expect[0] - res.pose[0], expect[1] - res.pose[1]) < 0.5
                       and abs(math.remainder(expect[2] - res.pose[2], 2 * math.pi)) < 0.25)
-        self._search_prev = (res.pose.copy(), odom.copy())
+        if res is not None:
+            self._search_prev = (res.pose.copy(), odom.copy())
+        return cloud, res, agrees
+
+    def _search(self, odom: FloatArray, scan: LocalScan) -> FloatArray | None:
+        """Localize mode, global start: buffer this scan; every ``search_every`` updates after enough
+        travel, search the whole map (:mod:`~mazebot.slam.global_search`). Returns the current pose when
+        the search is decisive."""
+        lc = self.cfg.localize
+        travel = self._buffer_scan(odom, scan)
+        if travel < lc.search_min_travel_m or (self._search_count - 1) % lc.search_every:
+            return None
+        _, res, agrees = self._search_window(odom)
         lost_level = 0.5 * math.log(self.cfg.sensor.p_floor)
-        if agrees and res.margin >= lc.search_margin and res.score >= lost_level:
+        if res is not None and agrees and res.margin >= lc.search_margin and res.score >= lost_level:
             return res.pose.copy()
         return None
+
+    def _agreement(self, odom: FloatArray) -> float:
+        """Fraction of this scan's endpoints within 0.1 m of the previous scan's, moved by the odometry
+        between them. A kidnap breaks it for one scan; drift does not. 1 (no evidence) without a previous
+        scan, or when the odometry moved more than 0.3 m or 0.3 rad between the two."""
+        if self._prev_scan is None or self._this_scan is None:
+            return 1.0
+        from scipy.spatial import cKDTree
+
+        prev, prev_odom = self._prev_scan
+        cur = self._this_scan[0]
+        if prev.shape[0] == 0 or cur.shape[0] == 0:
+            return 1.0
+        rel = relative(odom, prev_odom)  # the previous robot frame in the current one
+        if math.hypot(rel[0], rel[1]) > 0.3 or abs(rel[2]) > 0.3:
+            return 1.0  # too far apart to overlap: no evidence (CARMEN's logs step 1 m between scans)
+        c, s = math.cos(rel[2]), math.sin(rel[2])
+        moved = np.stack([rel[0] + c * prev[:, 0] - s * prev[:, 1], rel[1] + s * prev[:, 0] + c * prev[:, 1]], axis=1)
+        d, _ = cKDTree(moved).query(cur)
+        return float(np.mean(d < 0.1))
+
+    def _judge(self, pose: FloatArray, origins: FloatArray, ends: FloatArray) -> tuple[float, int]:
+        """(fraction, count) of the endpoints the map can judge that fit it (refine.known_inlier_fraction):
+        within 2 sigma of an obstacle; a ray through a wall counts against when it crossed it 3 cells or
+        more before its end."""
+        assert self.field is not None and self.grid is not None
+        return known_inlier_fraction(pose, origins, ends, self.field, self.grid.cells, 2.0 * self.cfg.sensor.sigma_hit_m,
+                                     3 * self.grid.spec.meters_per_cell)
+
+    def _relocalize(self, odom: FloatArray, scan: LocalScan, held: FloatArray, rorig: FloatArray,
+                    rends: FloatArray) -> FloatArray | None:
+        """Full SLAM, lost: search the (frozen) map with the scans since the robot got lost. Returns the
+        verdict, the current pose, when the best pose beats any pose elsewhere by ``search_margin``,
+        agrees with the previous search, makes this scan fit, and is the held pose or fits by the margin
+        better than it (see RefineConfig.relocalize); else None (still lost)."""
+        from .global_search import score_poses
+
+        lc, rc = self.cfg.localize, self.cfg.refine
+        self._buffer_scan(odom, scan)
+        cloud, res, agrees = self._search_window(odom)
+        if res is None or not agrees or res.margin < lc.search_margin:
+            return None
+        assert self.field is not None and self.grid is not None
+        near_held = (math.hypot(res.pose[0] - held[0], res.pose[1] - held[1]) < 0.5
+                     and abs(math.remainder(res.pose[2] - held[2], 2 * math.pi)) < 0.25)
+        if not near_held and float(res.score) < float(score_poses(held.reshape(1, 3), cloud, self.field)[0]) + lc.search_margin:
+            return None
+        frac, _ = self._judge(res.pose, rorig, rends)
+        return res.pose.copy() if frac >= rc.relocalize_below_inliers else None
 
     def _cloud_covariance(self, w: FloatArray, mean: FloatArray) -> FloatArray:
         """Weighted covariance (3, 3) of the particles about ``mean`` (theta wrapped), with the floors."""
@@ -563,6 +661,9 @@ class Slam:
             "relocalizations": self.relocalizations,
             "injected_particles": self.injected,
             "global_searches": self.search_runs,
+            "lost_episodes": self.lost_episodes,
+            "scans_not_mapped": self.scans_not_mapped,
+            "lost_gave_up": self.lost_gave_up,
             "converged": self.converged,
             "converged_at_update": self.converged_at,
             "first_converged_at_update": self.first_converged_at,
