@@ -249,7 +249,7 @@ class RefineConfig:
     # An episode without a verdict after this many scans ends at the held pose, mapping again: in a
     # building whose loops bring the robot back with more drift than the search window holds, the
     # old map and the new scans disagree without a kidnap.
-    relocalize_max_scans: int = 8
+    relocalize_max_scans: int = 40
 
 
 @dataclass(frozen=True, slots=True)
@@ -297,8 +297,8 @@ class LocalizeConfig:
     search_beams: int = 30  # beams per scan in the cloud
     search_step_m: float = 0.4  # the lattice over the free cells; the coarse field's sigma
     search_step_rad: float = 0.087  # 5 degrees
-    # Decided when the best pose's mean per-beam log-likelihood beats the best pose elsewhere (1 m or
-    # 0.5 rad away) by this much, fits at least as well as the lost test demands, and agrees with the
+    # Decided when the best pose's mean per-beam log-likelihood beats the best pose elsewhere (another
+    # basin: 0.25 m or 0.25 rad away) by this much, fits at least as well as the lost test demands, and agrees with the
     # previous search (moved by odometry) within 0.5 m and 0.25 rad. On robotdata1 a single viewpoint
     # (0.2 m of travel) gave a wrong answer with margin 0.17; after 3 m of travel the right one had 0.15.
     search_margin: float = 0.1

@@ -11,10 +11,11 @@ metres fits, each at the pose that odometry puts it. This module scores exactly 
 - :func:`global_search`: the cloud is scored at every pose on a coarse lattice over the map's free
   cells (position step ``coarse_step_m``, heading step ``angle_step_rad``) on a likelihood field
   blurred to that step, so that the lattice point nearest the truth scores like the truth; the best
-  ``keep`` *distinct* lattice poses are refined by Gauss–Newton on the sharp field and scored again.
+  ``keep`` lattice poses that are each the best of their neighbourhood are refined by Gauss–Newton on the
+  sharp field and scored again.
 
 The answer is the best pose and the best pose that is *elsewhere* (``distinct_m`` / ``distinct_rad``
-away): the caller trusts the search only when the two differ by a margin (see
+away: another basin of the sharp field): the caller trusts the search only when the two differ by a margin (see
 :class:`~mazebot.slam.config.LocalizeConfig`). Cost: one likelihood-field lookup per cloud point per
 lattice pose; the Wean map (1500 m² of free space at 0.4 m and 5 degrees) with a 900-point cloud is
 about 250 million lookups, 2–3 s on one core, and it runs a few times per global start.
@@ -135,7 +136,7 @@ def distinct_best(poses: FloatArray, scores: FloatArray, keep: int, distinct_m: 
 
 def global_search(cloud: ArrayLike, grid: OccupancyGrid, sensor: SensorModelConfig, *, free_max_odds: int,
                   occupied_above: int = 0, coarse_step_m: float = 0.4, angle_step_rad: float = math.radians(5),
-                  keep: int = 60, distinct_m: float = 1.0, distinct_rad: float = 0.5, refine_iterations: int = 12,
+                  keep: int = 200, distinct_m: float = 0.25, distinct_rad: float = 0.25, refine_iterations: int = 12,
                   fields: tuple[LikelihoodField, LikelihoodField] | None = None) -> SearchResult | None:
     """The pose on ``grid`` where ``cloud`` (robot frame) fits best, and the best elsewhere.
 
@@ -146,8 +147,11 @@ def global_search(cloud: ArrayLike, grid: OccupancyGrid, sensor: SensorModelConf
         free_max_odds: candidate positions are cells with log-odds below this.
         occupied_above: obstacle cells for both fields have log-odds above this.
         coarse_step_m, angle_step_rad: the lattice; the coarse field's sigma is ``coarse_step_m``.
-        keep: distinct lattice poses refined on the sharp field.
-        distinct_m, distinct_rad: how far a pose must be from the best to count as elsewhere.
+        keep: lattice poses refined on the sharp field: the best of each neighbourhood of one lattice
+            step and two heading steps (a coarser suppression drops the true basin when a wrong pose
+            half a maze corridor away scores better on the blurred field).
+        distinct_m, distinct_rad: how far a refined pose must be from the best to count as elsewhere:
+            another basin of the sharp field (refinements in one basin end within centimetres).
         refine_iterations: Gauss–Newton steps of each kept pose.
         fields: (coarse, sharp) fields already built for this grid (see :func:`search_fields`).
 
@@ -161,7 +165,7 @@ def global_search(cloud: ArrayLike, grid: OccupancyGrid, sensor: SensorModelConf
     if cand.shape[0] == 0:
         return None
     s_coarse = score_poses(cand, pts, coarse)
-    top = cand[distinct_best(cand, s_coarse, keep, distinct_m, distinct_rad)]
+    top = cand[distinct_best(cand, s_coarse, keep, coarse_step_m * 1.01, 2.01 * angle_step_rad)]
     refined = refine_particles(top, pts, sharp, refine_iterations)
     # Keep whichever of the lattice pose and its refinement fits the sharp field better.
     both = np.concatenate([top, refined])
