@@ -246,9 +246,10 @@ class RefineConfig:
     # kidnap's first scan: 0.67; the explore runs' lowest 0.97, 2017-12-08's 0.80); a loop that brings
     # a drifted robot back to old walls does not, and without this test ACES lost 433 scans' mapping.
     relocalize_below_agreement: float = 0.75
-    # An episode without a verdict after this many scans ends at the held pose, mapping again: in a
-    # building whose loops bring the robot back with more drift than the search window holds, the
-    # old map and the new scans disagree without a kidnap.
+    # An episode without a verdict after this many scans (5 s at the MBot's 8 Hz) ends at the held pose,
+    # mapping again, so that a false alarm costs a few seconds of mapping, not the rest of the run. In
+    # the kidnap bench a symmetric partial map gave no verdict in 40 scans (seed 4); at 8 scans the
+    # same run had ended "completed" at a wrong pose.
     relocalize_max_scans: int = 40
 
 
