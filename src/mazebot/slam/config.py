@@ -248,8 +248,8 @@ class RefineConfig:
     relocalize_below_agreement: float = 0.75
     # An episode without a verdict after this many scans (5 s at the MBot's 8 Hz) ends at the held pose,
     # mapping again, so that a false alarm costs a few seconds of mapping, not the rest of the run. In
-    # the kidnap bench a symmetric partial map gave no verdict in 40 scans (seed 4); at 8 scans the
-    # same run had ended "completed" at a wrong pose.
+    # the kidnap bench a symmetric partial map gave no verdict in 40 scans (seed 4); that run then
+    # fails ("no path to home") rather than ending on a wrong pose.
     relocalize_max_scans: int = 40
 
 
