@@ -111,6 +111,11 @@ def warmup() -> None:
     refine_pose(np.zeros(3), np.repeat(e, 6, axis=0), fld, RefineConfig(min_inliers=1))
     inlier_fraction(np.zeros(3), e, fld, 0.1)
     correlative_search(np.zeros(3), e, fld, half_xy_m=0.1, step_xy_m=0.1, half_th_rad=0.1, step_th_rad=0.1)
+    known_inlier_fraction(np.zeros(3), o, e, fld, grid.cells, 0.1, 0.3)
+    from .scan import local_scan_from_points
+
+    local_scan_from_points(0.0, np.repeat(e, 3, axis=0))  # the surface-normals kernel
+    refine_particles(np.zeros((2, 3)), np.repeat(e, 6, axis=0), fld, 1, min_inliers=1)
 
 
 class Slam:
