@@ -43,7 +43,7 @@ def save_figure(fig: Any, path: str | os.PathLike[str], dpi: int = 120) -> None:
 def render_grid_png(grid: OccupancyGrid, path: str | os.PathLike[str], *, title: str = "",
                     trajectories: Sequence[tuple[str, np.ndarray]] = (),
                     points: Sequence[tuple[str, np.ndarray]] = (),
-                    bounds: tuple[float, float, float, float] | None = None) -> None:
+                    bounds: tuple[float, float, float, float] | None = None, line_width: float = 1.5) -> None:
     """Render a grid with optional labelled trajectories ``(M, 2+)`` and point sets ``(K, 2)`` to PNG
     (``bounds``: x0, x1, y0, y1 of the view in metres; default the whole grid)."""
     plt = _plt()
@@ -52,7 +52,7 @@ def render_grid_png(grid: OccupancyGrid, path: str | os.PathLike[str], *, title:
     for label, tr in trajectories:
         tr = np.asarray(tr)
         if len(tr):
-            ax.plot(tr[:, 0], tr[:, 1], lw=1.5, label=label)
+            ax.plot(tr[:, 0], tr[:, 1], lw=line_width, label=label)
     for label, pts in points:
         pts = np.asarray(pts)
         if len(pts):

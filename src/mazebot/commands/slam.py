@@ -664,7 +664,9 @@ def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summa
         points = [(f"converged (scan {k + 1})", res.poses[k : k + 1, :2])]
     if reference is not None:
         trajs.insert(0, ("reference", reference[1]))  # under the estimate
-    if seq.truth is not None and seq.truth_t is not None:
+    if summary["mode"] == "map":
+        trajs = [("known poses", res.poses)]  # the truth itself: nothing to compare
+    elif seq.truth is not None and seq.truth_t is not None:
         e, r = associate(res.t_s, res.poses, seq.truth_t, seq.truth)
         if len(e) >= 2:
             # Truth drawn in the map frame: the inverse of the ATE alignment.
@@ -672,7 +674,9 @@ def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summa
             trajs.append(("truth (aligned)", r[:, :2] @ rot.T + t))
     ate = summary.get("ate")
     title = f"{seq.name}: {summary['mode']}"
-    if ate:
+    if summary["mode"] == "map":
+        title = f"{seq.name}: mapped with known poses"
+    elif ate:
         title += f", ATE {ate['rmse_m']:.3f} m"
     bounds = None
     if summary["mode"] == "localize" and len(res.poses):
@@ -680,7 +684,15 @@ def _render(png: Path, grid: OccupancyGrid, res: RunResult, seq: Sequence, summa
         xy = np.concatenate([t[:, :2] for _, t in trajs])
         lo, hi = xy.min(axis=0) - 5.0, xy.max(axis=0) + 5.0
         bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-    render_grid_png(grid, png, title=title, trajectories=trajs, points=points, bounds=bounds)
+    if summary["mode"] == "map":
+        # Mapping: show what was mapped (the grid grows in steps and holds unknown margins).
+        iy, ix = np.nonzero(grid.cells != 0)
+        if ix.size:
+            x0, y0 = grid.spec.cell_to_world(int(ix.min()), int(iy.min()))
+            x1, y1 = grid.spec.cell_to_world(int(ix.max()), int(iy.max()))
+            bounds = (float(x0) - 1.0, float(x1) + 1.0, float(y0) - 1.0, float(y1) + 1.0)
+    render_grid_png(grid, png, title=title, trajectories=trajs, points=points, bounds=bounds,
+                    line_width=0.6 if summary["mode"] == "map" else 1.5)
 
 
 class _Progress:
