@@ -99,6 +99,35 @@ def test_empty_path_stops_the_robot() -> None:
     assert not ctl.follower.active
 
 
+def test_the_robot_holds_while_slam_is_lost() -> None:
+    """SLAM_STATUS slam_mode 1 ("action only", the SLAM node's lost signal) stops the robot; the next
+    status with another mode (relocalized) drops the stale path, and a new one drives it on."""
+    from mazebot.msgs import slam_status_t
+
+    def status(mode: int) -> slam_status_t:
+        m = slam_status_t()
+        m.utime, m.slam_mode, m.map_path = ls.clock.now_utime(), mode, ""
+        return m
+
+    ls, ctl, truth, _acks, twists = _stack()
+    ls.run_until(0.2)
+    ls.bus.publish(ch.CONTROLLER_PATH, path_message([(0, 0, 0), (2.0, 0, 0)], 1))
+    ls.run_until(3.0)
+    assert twists[-1][1] > 0.1
+    ls.bus.publish(ch.SLAM_STATUS, status(1))
+    ls.run_until(3.5)
+    x_held = truth[-1][0]
+    ls.run_until(4.5)
+    assert twists[-1][1:] == (0.0, 0.0) and truth[-1][0] == pytest.approx(x_held, abs=0.002)
+    assert ctl.follower.active and ctl.holds == 1
+    ls.bus.publish(ch.SLAM_STATUS, status(3))
+    ls.run_until(5.0)
+    assert not ctl.follower.active and twists[-1][1:] == (0.0, 0.0)  # the stale path is dropped
+    ls.bus.publish(ch.CONTROLLER_PATH, path_message([(x_held, 0, 0), (2.0, 0, 0)], 2))
+    ls.run_until(6.0)
+    assert twists[-1][1] > 0.1 and truth[-1][0] > x_held + 0.05
+
+
 def test_slam_pose_sets_the_odom_to_map_correction() -> None:
     ls = Lockstep()
     ctl = ControllerNode(ls.ctx)

@@ -246,3 +246,17 @@ def test_convert_round_trips() -> None:
     bad.num_cells -= 1
     with pytest.raises(Exception, match="needs 1200 cells"):
         grid_from_msg(bad)
+
+
+def test_explorer_replans_at_once_after_a_relocalization():
+    """notify_relocalized: the goal in hand is requested again at once (the path was planned from the
+    pose before the jump), and counted."""
+    from mazebot.exploration import CommandKind, Explorer, ExplorerConfig
+    from mazebot.geometry import Pose2D
+
+    ex = Explorer(ExplorerConfig())
+    ex.goal = Pose2D(1.0, 2.0, 0.0)
+    ex.notify_relocalized(5.0)
+    assert ex.counts["relocalizations"] == 1
+    assert ex._command is CommandKind.PLAN and ex._command_goal == Pose2D(1.0, 2.0, 0.0)
+    assert ex._last_request_s == 5.0

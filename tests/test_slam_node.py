@@ -116,3 +116,21 @@ def test_reset_switches_to_localization(tmp_path):
     last = got[ch.SLAM_POSE][-1]
     truth = room.truth[np.searchsorted(room.truth_t, last.utime * 1e-6)]
     assert np.hypot(last.x - truth[0], last.y - truth[1]) < 0.1
+
+
+def test_node_says_lost_at_once_and_found_again():
+    """A kidnap in the room (test_slam_global_search): SLAM_STATUS turns to 1 ("action only") on the first
+    lost scan and back to 3 when the search relocalizes."""
+    from test_slam_global_search import _kidnapped_room
+
+    room = _kidnapped_room(t_kidnap=16.0, jump_s=-5.0, duration_s=18.0)
+    ls = Lockstep()
+    node = SlamNode(ls.ctx, SlamNodeConfig())
+    got = _listen(ls)
+    _feed(ls, room)
+    ls.run_until(18.0)
+    modes = [(m.utime * 1e-6, m.slam_mode) for m in got[ch.SLAM_STATUS]]
+    lost = [t for t, m in modes if m == 1]
+    assert lost and 16.0 <= lost[0] < 16.3
+    assert any(m == 3 and t > lost[-1] for t, m in modes)  # found again
+    assert node.stats["lost_episodes"] == 1 and node.stats["found_again"] == 1

@@ -313,7 +313,7 @@ class Explorer:
         self.frontiers: list[Frontier] = []  # of the last evaluation, for display
         self.counts: dict[str, int] = {
             "evaluations": 0, "plan_requests": 0, "targets_chosen": 0, "target_switches": 0,
-            "path_refreshes": 0, "progress_timeouts": 0, "plan_failures": 0,
+            "path_refreshes": 0, "progress_timeouts": 0, "plan_failures": 0, "relocalizations": 0,
         }
         self._planner: Planner | None = None
         self._planner_grid: OccupancyGrid | None = None
@@ -372,6 +372,14 @@ class Explorer:
                 break
             self._enter(nxt, now_s)
         return Action(tuple(reports), self._command, self._command_goal)
+
+    def notify_relocalized(self, now_s: float) -> None:
+        """The SLAM was lost and has relocalized: the pose jumped, so the path in hand was planned from
+        somewhere else. Ask for the current goal again at once, and look at the frontiers again."""
+        self.counts["relocalizations"] += 1
+        self._force_eval = True
+        if self.goal is not None and not self.state.terminal:
+            self._request(self.goal, now_s)
 
     def notify_plan_failed(self, now_s: float, reason: str = "no path") -> None:
         """The planner found no path to the goal last requested (or the request went unanswered)."""

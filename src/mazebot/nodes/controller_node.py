@@ -7,6 +7,9 @@ Inputs:
   CONTROLLER_PATH, the MBot's handshake), then followed. A path with no waypoints stops the robot (how a
   planner says "no path").
 * ``MBOT_ODOMETRY`` (``pose2D_t``, odom frame): the pose the loop runs on; kept for ``history_s``.
+* ``SLAM_STATUS`` (``slam_status_t``): while its slam_mode is 1 ("action only", the SLAM node's lost
+  signal) the robot is held still with zero twists. When the mode changes back the SLAM has relocalized,
+  so the path (planned from the old pose) is dropped; the robot waits for the next one.
 * ``SLAM_POSE`` (``pose2D_t``, map frame): refreshes the odom->map correction
   ``T_map_odom = slam_pose ⊕ odom_pose(t)⁻¹``, with ``odom_pose(t)`` interpolated in the odometry history
   at the SLAM pose's utime. Until one arrives, map = odom.
@@ -28,8 +31,9 @@ import numpy as np
 from mazebot import channels
 from mazebot.control.follower import FollowerConfig, PathFollower
 from mazebot.geometry import Pose2D, interpolate_poses
-from mazebot.msgs import mbot_message_received_t, path2D_t, pose2D_t, twist2D_t
+from mazebot.msgs import mbot_message_received_t, path2D_t, pose2D_t, slam_status_t, twist2D_t
 from mazebot.runner import NodeContext
+from mazebot.slam.config import MBOT_ACTION_ONLY
 
 
 @dataclass(frozen=True)
@@ -68,10 +72,13 @@ class ControllerNode:
         self.paths_received = 0
         self.paths_completed = 0
         self.last_twist: tuple[float, float] = (0.0, 0.0)
+        self.slam_lost = False  # SLAM_STATUS says "action only": hold still, keep the path
+        self.holds = 0
         bus = ctx.bus
         bus.subscribe(channels.CONTROLLER_PATH, path2D_t, self._on_path)
         bus.subscribe(channels.MBOT_ODOMETRY, pose2D_t, self._on_odom)
         bus.subscribe(channels.SLAM_POSE, pose2D_t, self._on_slam)
+        bus.subscribe(channels.SLAM_STATUS, slam_status_t, self._on_slam_status)
         ctx.scheduler.every(1.0 / config.rate_hz, self._tick, name="controller")
 
     # --- frames ---
@@ -125,6 +132,16 @@ class ControllerNode:
         slam = Pose2D(float(msg.x), float(msg.y), float(msg.theta))
         self.map_from_odom = slam.compose(odom.inverse())
 
+    def _on_slam_status(self, _ch: str, msg: Any) -> None:
+        lost = int(msg.slam_mode) == MBOT_ACTION_ONLY
+        if lost and not self.slam_lost:
+            self.holds += 1
+        elif self.slam_lost and not lost and self.follower.active:
+            # Relocalized: the pose jumped, and the path was planned from the old one. Stop and wait for
+            # the new path that the exploration node asks for at once.
+            self._stop(abandon=True)
+        self.slam_lost = lost
+
     # --- output ---
     def _stop(self, abandon: bool = False) -> None:
         if abandon:
@@ -145,6 +162,9 @@ class ControllerNode:
         dt = 1.0 / self.config.rate_hz if self._last_tick_s is None else now_s - self._last_tick_s
         self._last_tick_s = now_s
         pose = self.pose
+        if self.follower.active and self.slam_lost:
+            self._publish(0.0, 0.0)  # the map pose is not known: do not drive on it
+            return
         if self.follower.active and pose is not None:
             vx, wz = self.follower.update(pose, dt)
             if not self.follower.active:  # just finished

@@ -17,7 +17,8 @@ CONTROLLER_PATH). The node watches both to close the handshake:
 * after ``max_resends`` resends the goal is reported to the explorer as failed.
 
 To stop the robot (a finished run, a dropped target) the node publishes an empty path on CONTROLLER_PATH
-itself. It exposes :attr:`state`, :attr:`done` and :meth:`summary` for the explore job.
+itself. When SLAM_STATUS leaves slam_mode 1 ("action only": the SLAM was lost), the SLAM has relocalized
+and the pose has jumped: the current goal is planned again at once from where the robot really is. It exposes :attr:`state`, :attr:`done` and :meth:`summary` for the explore job.
 
 Wiring: run the planner node with the explorer's planner config
 (``PlannerNodeConfig(planner=config.explorer.planner)``: unknown cells as obstacles, the same start snap),
@@ -40,8 +41,10 @@ from ..msgs import (
     path2D_t,
     planner_request_t,
     pose2D_t,
+    slam_status_t,
 )
 from ..runner import NodeContext
+from ..slam.config import MBOT_ACTION_ONLY
 from .convert import grid_from_msg, path_to_msg, pose_from_msg, pose_to_msg
 
 
@@ -102,6 +105,8 @@ class ExplorationNode:
         ctx.bus.subscribe(channels.SLAM_POSE, pose2D_t, self._on_pose)
         ctx.bus.subscribe(channels.CONTROLLER_PATH, path2D_t, self._on_path)
         ctx.bus.subscribe(channels.MSG_CONFIRM, mbot_message_received_t, self._on_confirm)
+        ctx.bus.subscribe(channels.SLAM_STATUS, slam_status_t, self._on_slam_status)
+        self._slam_lost = False
         self.timer = ctx.scheduler.every(1.0 / self.config.update_rate_hz, self._tick, name="exploration")
 
     # ------------------------------------------------------------------ for the explore job
@@ -129,6 +134,12 @@ class ExplorationNode:
             self.stats["bad_maps"] += 1
             return
         self.stats["maps"] += 1
+
+    def _on_slam_status(self, _ch: str, msg: Any) -> None:
+        lost = int(msg.slam_mode) == MBOT_ACTION_ONLY
+        if self._slam_lost and not lost:
+            self.explorer.notify_relocalized(self.ctx.clock.now_s())
+        self._slam_lost = lost
 
     def _on_pose(self, _ch: str, msg: Any) -> None:
         self.pose = pose_from_msg(msg)

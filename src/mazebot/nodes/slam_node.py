@@ -8,7 +8,9 @@ The MBot's message set, so MBot tools read it:
 * ``SLAM_MAP`` (``occupancy_grid_t``): at ``map_rate_hz`` when the map changed (localize: the given map,
   once a second), stamped with the clock.
 * ``SLAM_STATUS`` (``slam_status_t``): once a second, the MBot slam_mode (0 map, 2 localize, 3 full) and
-  the map path.
+  the map path; at once, 1 ("action only") when full SLAM gets lost (a kidnap: nothing is mapped and
+  the pose rides on odometry until the search relocalizes; :attr:`Slam.lost`) and the mode again when
+  it is found.
 * ``SLAM_RESET`` (``mbot_slam_reset_t``): restart in the requested mode (``slam_map_location`` is the
   map for localization; ``retain_pose`` keeps the current pose as the start).
 
@@ -33,7 +35,7 @@ from ..errors import InputError
 from ..grid import GridSpec, OccupancyGrid
 from ..msgs import lidar_t, mbot_slam_reset_t, particle_t, particles_t, pose2D_t, slam_status_t
 from ..runner import NodeContext
-from ..slam.config import SlamConfig, SlamMode
+from ..slam.config import MBOT_ACTION_ONLY, SlamConfig, SlamMode
 from ..slam.offline import timing_summary
 from ..slam.pipeline import ScanPipeline
 from ..slam.poses import PoseBuffer
@@ -96,6 +98,7 @@ class SlamNode:
         self.map_path: str | None = config.map_path
         self._map_dirty = False
         self._particles_utime: int | None = None
+        self._lost = False
         self.slam = self._make_slam(config.mode, config.map_path, None)
         bus = ctx.bus
         bus.subscribe(config.lidar_channel, lidar_t, self._on_lidar)
@@ -184,6 +187,11 @@ class SlamNode:
             pose.utime = utime
             pose.x, pose.y, pose.theta = (float(v) for v in res.pose)
             self.ctx.bus.publish(channels.SLAM_POSE, pose)
+            if self.slam.lost != self._lost:
+                # Lost or found again: say so at once (the controller holds the robot while lost).
+                self._lost = self.slam.lost
+                self.counters["lost_episodes" if self._lost else "found_again"] += 1
+                self._publish_status(0.0)
             self._particles_utime = utime
             if self.slam.mode is not SlamMode.LOCALIZE:
                 self._map_dirty = True
@@ -229,7 +237,7 @@ class SlamNode:
     def _publish_status(self, _now: float) -> None:
         msg = slam_status_t()
         msg.utime = self.ctx.clock.now_utime()
-        msg.slam_mode = self.slam.mode.mbot_mode
+        msg.slam_mode = MBOT_ACTION_ONLY if self.slam.lost else self.slam.mode.mbot_mode
         msg.map_path = self.map_path or ""
         self.ctx.bus.publish(channels.SLAM_STATUS, msg)
 

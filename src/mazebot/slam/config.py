@@ -36,6 +36,11 @@ class SlamMode(enum.Enum):
         return table[mode]
 
 
+# slam_status_t.slam_mode 1, "action only": what the SLAM node reports while full SLAM is lost (the pose
+# rides on the action model alone and nothing is mapped; see slam.Slam.lost).
+MBOT_ACTION_ONLY = 1
+
+
 class RayTiming(enum.Enum):
     """How each ray's measurement time is found (for the moving-scan deskew)."""
 

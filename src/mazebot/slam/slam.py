@@ -594,6 +594,11 @@ class Slam:
         frac, _ = self._judge(res.pose, rorig, rends)
         return res.pose.copy() if frac >= rc.relocalize_below_inliers else None
 
+    @property
+    def lost(self) -> bool:
+        """Full SLAM: in a lost episode (scans not mapped, the pose held on odometry; see _relocalize)."""
+        return self.mode is SlamMode.FULL and bool(self._search_odom)
+
     def _cloud_covariance(self, w: FloatArray, mean: FloatArray) -> FloatArray:
         """Weighted covariance (3, 3) of the particles about ``mean`` (theta wrapped), with the floors."""
         d = self.particles - mean
