@@ -110,16 +110,20 @@ def test_sigkill_mid_run_loses_nothing_written(tmp_path: Path) -> None:
     assert leftovers == []
 
 
-def test_ctrl_c_ends_cleanly_with_summary(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_ends_cleanly_with_summary(tmp_path: Path, sig: int) -> None:
+    """Ctrl-C or SIGTERM: the loop stops between two events and writes the final summary. (With numba's
+    cache cold, a KeyboardInterrupt raised by the signal was sometimes lost or ended the run without
+    its final summary: the handler now sets a flag instead.)"""
     proc = _start(tmp_path)
     _wait_for(tmp_path / "summary.json", proc)
     time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err.decode()[-2000:]
     assert b"Traceback" not in err
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["interrupted"] is True
+    assert s["interrupted"] is True, err.decode()[-2000:]
     assert s["in_progress"] is False
     assert s["final_state"] == "FAILED_EXPLORATION"
     assert list(LogReader(tmp_path / "run.log"))

@@ -260,31 +260,52 @@ class Mission:
         self.sim.sim.kidnap(t_s, f.kidnap_by)
 
     def run(self) -> tuple[dict[str, Any], int]:
-        """Run to the end; returns the summary and the exit code (0 completed, 1 failed)."""
+        """Run to the end; returns the summary and the exit code (0 completed, 1 failed).
+
+        SIGINT (Ctrl-C) and SIGTERM ask the loop to stop between two events: the handler only sets a
+        flag. A KeyboardInterrupt raised at an arbitrary point was not reliable: in runs with numba's
+        cache cold (kernels compiling, inside bus callbacks, when the signal came) one was lost and the
+        run went on to the end, and another ended the run without its final summary. A second signal
+        raises KeyboardInterrupt, for a loop that does not come back.
+        """
         cfg = self.config
         step_s = 1.0
-        old = signal.getsignal(signal.SIGTERM)
-        signal.signal(signal.SIGTERM, _raise_interrupt)
+        self._stop_signal: int | None = None
+
+        def request_stop(signum: int, _frame: object) -> None:
+            if self._stop_signal is not None:
+                raise KeyboardInterrupt
+            self._stop_signal = signum
+
+        def stop() -> bool:
+            return self.done or self._stop_signal is not None
+
+        old_term = signal.signal(signal.SIGTERM, request_stop)
+        old_int = signal.signal(signal.SIGINT, request_stop)
         try:
             if isinstance(self.loop, Lockstep):
                 t = 0.0
-                while not self.done and t < cfg.max_sim_s:
-                    t = self.loop.run_until(min(cfg.max_sim_s, t + step_s), stop=lambda: self.done)
+                while not stop() and t < cfg.max_sim_s:
+                    t = self.loop.run_until(min(cfg.max_sim_s, t + step_s), stop=stop)
                     self._tick(t)
                 if self.done:  # let the final status and the stop command go out and be logged
                     self.loop.run_until(t + 0.5)
             else:
                 t0 = time.time()
-                while not self.done and time.time() - t0 < cfg.max_sim_s:
-                    self.loop.run(stop=lambda: self.done, max_s=step_s)
+                while not stop() and time.time() - t0 < cfg.max_sim_s:
+                    self.loop.run(stop=stop, max_s=step_s)
                     self._tick(time.time() - t0)
-            if not self.done:
+            if self._stop_signal is not None and not self.done:
+                self.interrupted = True
+                self.reason = "interrupted"
+            elif not self.done:
                 self.reason = f"watchdog: {cfg.max_sim_s:g} s of sim time without finishing"
         except KeyboardInterrupt:
             self.interrupted = True
             self.reason = "interrupted"
         finally:
-            signal.signal(signal.SIGTERM, old)
+            signal.signal(signal.SIGTERM, old_term)
+            signal.signal(signal.SIGINT, old_int)
         summary = self.write_artifacts(final=True)
         self.close()
         code = EXIT_COMPLETED if summary["final_state"] == "COMPLETED_EXPLORATION" else EXIT_FAILED
@@ -413,10 +434,6 @@ class Mission:
             self.viewer = None
         if isinstance(self.loop, Lockstep):
             self.loop.close()
-
-
-def _raise_interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 def run_explore(config: ExploreConfig) -> tuple[dict[str, Any], int]:
