@@ -417,7 +417,9 @@ def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig,
     if slam.converged_at is None:
         return out
     k0 = int(slam.converged_at)
-    field = LikelihoodField(grid, cfg.sensor, occupied_min=cfg.localize.map_occupied_above)
+    # The filter's own field of the given map (localize mode), or one built the same way.
+    field = slam.field if slam.field is not None else LikelihoodField(
+        grid, cfg.sensor, occupied_min=cfg.localize.map_occupied_above)
     errs_xy, errs_th = [], []
     ambiguous = 0
     stride = max(1, (len(res.updates) - k0) // 200)
@@ -442,7 +444,7 @@ def localization_report(res: RunResult, grid: OccupancyGrid, cfg: SlamConfig,
 
 def _vs_reference(t: np.ndarray, est: np.ndarray, ref_t: np.ndarray, ref: np.ndarray) -> dict[str, Any]:
     """Errors of ``est`` against ``ref`` (same frame, no alignment) where the reference covers them."""
-    from ..geometry import interpolate_poses
+    from ..geometry import interpolate_poses, wrap_angle
 
     inside = (t >= ref_t[0]) & (t <= ref_t[-1])
     if not inside.any():
@@ -450,7 +452,7 @@ def _vs_reference(t: np.ndarray, est: np.ndarray, ref_t: np.ndarray, ref: np.nda
     r = interpolate_poses(t[inside], ref_t, ref)
     e = est[inside]
     dxy = np.hypot(e[:, 0] - r[:, 0], e[:, 1] - r[:, 1])
-    dth = np.abs(np.remainder(e[:, 2] - r[:, 2] + math.pi, 2 * math.pi) - math.pi)
+    dth = np.abs(wrap_angle(e[:, 2] - r[:, 2]))
     return {"n": int(dxy.size), "xy_err_median_m": float(np.median(dxy)), "xy_err_p95_m": float(np.percentile(dxy, 95)),
             "xy_err_max_m": float(dxy.max()), "frac_over_0_5m": float(np.mean(dxy > 0.5)),
             "theta_err_median_rad": float(np.median(dth)), "theta_err_p95_rad": float(np.percentile(dth, 95))}
@@ -539,9 +541,7 @@ def _parse_pose(s: str) -> np.ndarray:
 def _read_reference(path: Path) -> tuple[np.ndarray, np.ndarray]:
     from ..io.tum import read_tum
 
-    if not path.exists():
-        raise file_error(LogFormatError, path, "no such file")
-    t, poses = read_tum(path)
+    t, poses = read_tum(path)  # a missing or malformed file is a one-line error naming it
     if len(t) < 2:
         raise file_error(LogFormatError, path, "a reference trajectory needs at least two poses")
     return t, poses

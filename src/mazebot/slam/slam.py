@@ -32,7 +32,7 @@ from ..geometry import compose, relative, wrap_angle
 from ..grid import OccupancyGrid
 from . import action_model
 from .config import SensorModelKind, SlamConfig, SlamMode
-from .global_search import SearchResult, coarse_field, global_search, trajectory_cloud
+from .global_search import SearchResult, coarse_field, global_search, score_poses, trajectory_cloud
 from .mapping import centered_spec, extend_hits, grown_spec, regrid, update_map
 from .particle_filter import (
     effective_sample_size,
@@ -138,10 +138,11 @@ class Slam:
         if self.mode is SlamMode.LOCALIZE and grid is None:
             raise ConfigError("localization mode needs a map")
         self.grid: OccupancyGrid | None = grid.copy() if grid is not None else None
+        # Obstacles of the sensor model: a given map's rule in localize mode, the MBot's (> 0) otherwise.
+        self._occupied_above = config.localize.map_occupied_above if self.mode is SlamMode.LOCALIZE else 0
         self.field: LikelihoodField | None = None
         if self.grid is not None and self.mode is not SlamMode.MAP:
-            above = config.localize.map_occupied_above if self.mode is SlamMode.LOCALIZE else 0
-            self.field = LikelihoodField(self.grid, config.sensor, occupied_min=above)
+            self.field = LikelihoodField(self.grid, config.sensor, occupied_min=self._occupied_above)
         self.sensor = SensorModel(config.sensor)
         self.initial_pose = None if initial_pose is None else np.asarray(initial_pose, dtype=np.float64).reshape(3)
         self.particles = np.zeros((0, 3))
@@ -174,8 +175,8 @@ class Slam:
         self.lost_episodes = 0  # full SLAM: runs of scans that fit the map too badly to be mapped
         self.scans_not_mapped = 0
         self.lost_gave_up = 0  # episodes that ended without a verdict (relocalize_max_scans)
-        self._prev_scan: tuple[FloatArray, FloatArray] | None = None  # (hit endpoints, odometry)
-        self._this_scan: tuple[FloatArray, FloatArray] | None = None
+        self._prev_scan: tuple[LocalScan, FloatArray] | None = None  # (scan, odometry)
+        self._this_scan: tuple[LocalScan, FloatArray] | None = None
         self.last_search: SearchResult | None = None
         self._w_slow = math.nan
         self._w_fast = math.nan
@@ -288,7 +289,7 @@ class Slam:
             return self._result(scan.t_s, False, False, False, float(self.particles.shape[0]), math.nan, seconds)
 
         # The previous scan, for the kidnap test (see _agreement); this one replaces it.
-        self._prev_scan, self._this_scan = self._this_scan, (scan.ends[scan.hit], odom.copy())
+        self._prev_scan, self._this_scan = self._this_scan, (scan, odom.copy())
         first = self._odom_prev is None
         if first:
             start = self.initial_pose
@@ -311,7 +312,7 @@ class Slam:
         assert self._odom_prev is not None
         if action_model.is_motion_small(self._odom_prev, odom, self.cfg.action):
             self.pose = compose(self._pose_at_prev, relative(self._odom_prev, odom))
-            if self.mode is SlamMode.FULL and not self._search_odom:  # not while lost (see _filter)
+            if self.mode is SlamMode.FULL and not self.lost:  # not while lost (see _filter)
                 self._integrate(self.pose, scan, seconds)
             return self._result(scan.t_s, False, False, False, float(self.particles.shape[0]), math.nan, seconds)
         return self._filter(odom, scan, seconds, predict=True)
@@ -345,9 +346,11 @@ class Slam:
 
         refined = False
         mode_localize = self.mode is SlamMode.LOCALIZE
+        refine_beams: tuple[FloatArray, FloatArray] | None = None  # shared by the refinement and the lost test
         if cfg.refine.enabled and self.field is not None and cfg.sensor.kind is SensorModelKind.LIKELIHOOD_FIELD \
                 and (not mode_localize or self.converged):
-            _, rends = self._beams(scan, cfg.refine.beams)
+            refine_beams = self._beams(scan, cfg.refine.beams)
+            rends = refine_beams[1]
             prior = None
             if cfg.refine.prior or (mode_localize and cfg.localize.refine_prior):
                 prior = self._cloud_covariance(w, pose)
@@ -382,14 +385,14 @@ class Slam:
                         pose = cand
         lost_scan = False
         if self.mode is SlamMode.FULL and cfg.refine.relocalize and self.field is not None and self.grid is not None:
-            jorig, jends = self._beams(scan, cfg.refine.beams)
+            jorig, jends = refine_beams if refine_beams is not None else self._beams(scan, cfg.refine.beams)
             frac, judged = self._judge(pose, jorig, jends)
-            if self._search_odom or (judged >= cfg.refine.relocalize_min_judged
+            if self.lost or (judged >= cfg.refine.relocalize_min_judged
                                      and frac < cfg.refine.relocalize_below_inliers
                                      and self._agreement(odom) < cfg.refine.relocalize_below_agreement):
                 # Lost, or still lost: a scan that fits again at the held pose may fit a wrong place (a
                 # maze's walls are on a grid); only the search's verdict ends the episode.
-                if not self._search_odom:
+                if not self.lost:
                     self._search_coarse = None  # a new episode: the map changed since the last
                     self.lost_episodes += 1
                 self.scans_not_mapped += 1
@@ -514,7 +517,7 @@ class Slam:
         n = len(self._search_odom)
         ks = np.unique(np.linspace(0, n - 1, lc.search_scans).round().astype(np.int64))
         cloud = trajectory_cloud(odom, np.asarray(self._search_odom)[ks], [self._search_ends[k] for k in ks])
-        above = lc.map_occupied_above if self.mode is SlamMode.LOCALIZE else 0
+        above = self._occupied_above
         if self._search_coarse is None:
             self._search_coarse = coarse_field(self.grid, self.cfg.sensor, above, lc.search_step_m)
         res = global_search(cloud, self.grid, self.cfg.sensor, free_max_odds=lc.free_max_odds, occupied_above=above,
@@ -553,8 +556,9 @@ class Slam:
             return 1.0
         from scipy.spatial import cKDTree
 
-        prev, prev_odom = self._prev_scan
-        cur = self._this_scan[0]
+        prev_scan, prev_odom = self._prev_scan
+        prev = prev_scan.ends[prev_scan.hit]
+        cur = self._this_scan[0].ends[self._this_scan[0].hit]
         if prev.shape[0] == 0 or cur.shape[0] == 0:
             return 1.0
         rel = relative(odom, prev_odom)  # the previous robot frame in the current one
@@ -579,8 +583,6 @@ class Slam:
         verdict, the current pose, when the best pose beats any pose elsewhere by ``search_margin``,
         agrees with the previous search, makes this scan fit, and is the held pose or fits by the margin
         better than it (see RefineConfig.relocalize); else None (still lost)."""
-        from .global_search import score_poses
-
         lc, rc = self.cfg.localize, self.cfg.refine
         self._buffer_scan(odom, scan)
         cloud, res, agrees = self._search_window(odom)
