@@ -334,6 +334,17 @@ def _cell_ok(ix: int, iy: int, passable: np.ndarray, width: int, height: int) ->
     return passable[iy * width + ix] != 0
 
 
+@_jit_inline
+def _dda_axis(i: int, x0: float, d: float) -> tuple[int, float, float]:
+    """One axis of the traversal from ``x0`` in cell ``i`` moving ``d`` cells over the segment: the step
+    (+1, -1, 0), the segment "time" per cell, and the time of the first cell border."""
+    if d > 0:
+        return 1, 1.0 / d, (i + 1 - x0) / d
+    if d < 0:
+        return -1, -1.0 / d, (x0 - i) / -d
+    return 0, np.inf, np.inf
+
+
 @_jit
 def segment_clear(
     x0: float, y0: float, x1: float, y1: float, passable: np.ndarray, width: int, height: int
@@ -349,32 +360,8 @@ def segment_clear(
     ey = math.floor(y1)
     if not _cell_ok(ix, iy, passable, width, height) or not _cell_ok(ex, ey, passable, width, height):
         return False
-    dx = x1 - x0
-    dy = y1 - y0
-    if dx > 0:
-        sx = 1
-        tdx = 1.0 / dx
-        tmx = (ix + 1 - x0) / dx
-    elif dx < 0:
-        sx = -1
-        tdx = -1.0 / dx
-        tmx = (x0 - ix) / -dx
-    else:
-        sx = 0
-        tdx = np.inf
-        tmx = np.inf
-    if dy > 0:
-        sy = 1
-        tdy = 1.0 / dy
-        tmy = (iy + 1 - y0) / dy
-    elif dy < 0:
-        sy = -1
-        tdy = -1.0 / dy
-        tmy = (y0 - iy) / -dy
-    else:
-        sy = 0
-        tdy = np.inf
-        tmy = np.inf
+    sx, tdx, tmx = _dda_axis(ix, x0, x1 - x0)
+    sy, tdy, tmy = _dda_axis(iy, y0, y1 - y0)
     limit = abs(ex - ix) + abs(ey - iy) + 4
     for _ in range(limit):
         if ix == ex and iy == ey:
