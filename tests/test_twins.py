@@ -493,19 +493,34 @@ def test_astar_and_build_path_match_twins(
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much]
 )
-@given(plans(), st.sampled_from([0.05, 1.0]))
+@given(plans(), st.sampled_from([0.05, 1.0]), st.sampled_from([2, 8, 0]))
 def test_dijkstra_lengths_match_twin(case: tuple[np.ndarray, np.ndarray, tuple[int, int], tuple[int, int]],
-                                     step: float) -> None:
+                                     step: float, cap: int) -> None:
     safe, _, s, _ = case
     h, w = safe.shape
     pw = w + 2
     dist = np.full((h + 2) * pw, np.inf)
-    dijkstra_lengths(_padded(safe.astype(np.uint8), 0), pw, (s[1] + 1) * pw + s[0] + 1, step, dist,
-                     np.zeros(0, dtype=np.uint8), 0, math.inf)
+    big = 1 << (4 * dist.size).bit_length()  # > 4n: a cell enters each ring at most 4 times
+    ok = dijkstra_lengths(_padded(safe.astype(np.uint8), 0), pw, (s[1] + 1) * pw + s[0] + 1, step, dist,
+                          np.zeros(0, dtype=np.uint8), 0, math.inf, cap or big)
+    if not ok:  # a ring filled: only ever with a ring smaller than 4n, and it says so
+        assert cap and cap <= 4 * dist.size
+        return
     got = dist.reshape(h + 2, pw)[1:-1, 1:-1]
     want = twins.dijkstra_lengths(safe, s, step)
     assert np.array_equal(np.isinf(got), np.isinf(want))
     np.testing.assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=1e-12, atol=1e-15)
+
+
+def test_dijkstra_lengths_says_when_its_rings_fill() -> None:
+    safe = np.ones((5, 5), dtype=np.uint8)  # open ground: the wavefront holds more than 2 cells
+    pw = 7
+    dist = np.full(7 * 7, np.inf)
+    args = (_padded(safe, 0), pw, 3 * pw + 3, 1.0, dist, np.zeros(0, dtype=np.uint8), 0, math.inf)
+    assert not dijkstra_lengths(*args, 2)
+    dist.fill(np.inf)
+    assert dijkstra_lengths(*args, 256)
+    assert dist.reshape(7, 7)[1, 1] == 2 * math.sqrt(2.0)  # the corner, two diagonals from the centre
 
 
 def test_astar_without_a_path() -> None:

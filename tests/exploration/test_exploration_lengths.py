@@ -47,8 +47,9 @@ def test_stopped_dijkstra_matches_twin(case: tuple[np.ndarray, tuple[int, int], 
     full = twins.dijkstra_lengths(safe, s, step)
     reach = wanted & np.isfinite(full)
     dist = np.full((h + 2) * pw, np.inf)
-    dijkstra_lengths(_padded(safe), pw, (s[1] + 1) * pw + s[0] + 1, step, dist, _padded(reach),
-                     int(reach.sum()), at_least)
+    cap = 1 << (4 * dist.size).bit_length()  # > 4n: the rings can never fill
+    assert dijkstra_lengths(_padded(safe), pw, (s[1] + 1) * pw + s[0] + 1, step, dist, _padded(reach),
+                            int(reach.sum()), at_least, cap)
     got = dist.reshape(h + 2, pw)[1:-1, 1:-1]
     want, r = twins.lengths_until(safe, s, step, wanted, at_least)
     both = np.isfinite(got) & np.isfinite(want)

@@ -472,6 +472,17 @@ class Planner:
                 want[1:-1, 1:-1] = reachable
                 want = want.ravel()
                 n_wanted, far = int(np.count_nonzero(reachable)), float(at_least_m)
-            _kernels.dijkstra_lengths(self._passable_pad, pw, (iy + 1) * pw + ix + 1, s.meters_per_cell, dist,
-                                      want, n_wanted, far)
+            start = (iy + 1) * pw + ix + 1
+            n = self._passable_pad.size
+            # Rings as large as the grid: the wavefront never fills them on a map; 4n can never fill.
+            for cap in (_pow2_at_least(n), _pow2_at_least(4 * n + 1)):
+                if _kernels.dijkstra_lengths(self._passable_pad, pw, start, s.meters_per_cell, dist, want,
+                                             n_wanted, far, cap):
+                    break
+                dist.fill(np.inf)
         return np.ascontiguousarray(dist.reshape(s.height + 2, pw)[1:-1, 1:-1])
+
+
+def _pow2_at_least(n: int) -> int:
+    """The smallest power of two >= ``n`` (>= 1)."""
+    return 1 << max(0, (int(n) - 1).bit_length())
