@@ -249,9 +249,10 @@ def dijkstra_lengths(passable: np.ndarray, pw: int, start: int, step_m: float, d
 
     The queues are rings of ``cap`` entries (a power of two). They hold the search's wavefront, far
     fewer entries than cells on any map; a cell enters each queue at most 4 times (once per neighbour
-    settled before it), so ``cap > 4 * passable.size`` can never fill. Returns False, ``dist`` unusable, when a ring filled (the caller runs
-    again with a larger ``cap``). A ring of fixed size keeps the loop free of reallocation: growing the
-    arrays inside it made the search about 5x slower (162 vs 34 ms on a building floor).
+    settled before it), so ``cap > 4 * passable.size`` can never fill. Returns False, ``dist``
+    unusable, when a ring filled (the caller runs again with a larger ``cap``). A ring of fixed size
+    keeps the loop free of reallocation: growing the arrays inside it made the search about 5x slower
+    (162 vs 34 ms on a building floor).
     """
     n = passable.shape[0]
     offs = (1, -1, pw, -pw, pw + 1, -pw + 1, pw - 1, -pw - 1)
