@@ -28,7 +28,7 @@ import numpy as np
 
 from . import channels as ch
 from .errors import ConfigError
-from .geometry import Pose2D
+from .geometry import Pose2D, wrap_angle
 from .grid import OccupancyGrid
 from .io.atomic import atomic_write_json
 from .io.mapfile import write_map
@@ -48,6 +48,7 @@ from .sim.noise import NoiseProfile, default_profile
 from .sim.simulator import SimConfig
 from .sim.world import ESCAPE_MARGIN_M, World
 from .slam.config import MBOT_LIDAR_STAMP_LATENCY_S, particles_problem
+from .slam.poses import PoseBuffer
 
 EXIT_COMPLETED = 0
 EXIT_FAILED = 1
@@ -180,10 +181,10 @@ class _Truth:
     """The evaluator: records truth and estimates from the bus (not robot software: it reads TRUE_POSE)."""
 
     def __init__(self, ctx: NodeContext) -> None:
-        self.true_t: list[float] = []
-        self.true_p: list[tuple[float, float, float]] = []
-        self.slam_t: list[float] = []
-        self.slam_p: list[tuple[float, float, float]] = []
+        # Growing arrays, not lists: the summary scores the whole trajectory every few seconds, and turning
+        # lists of an hour's poses into arrays each time took 170 ms (61 s of a floor run's 478).
+        self.true = PoseBuffer()
+        self.slam = PoseBuffer()
         self.map_msg: Any = None
         self.sim_status: Any = None
         ctx.bus.subscribe(ch.TRUE_POSE, pose2D_t, self._true)
@@ -192,12 +193,10 @@ class _Truth:
         ctx.bus.subscribe(ch.SIM_STATUS, sim_status_t, self._status)
 
     def _true(self, _c: str, m: Any) -> None:
-        self.true_t.append(m.utime * 1e-6)
-        self.true_p.append((m.x, m.y, m.theta))
+        self.true.append(m.utime * 1e-6, m.x, m.y, m.theta)
 
     def _slam(self, _c: str, m: Any) -> None:
-        self.slam_t.append(m.utime * 1e-6)
-        self.slam_p.append((m.x, m.y, m.theta))
+        self.slam.append(m.utime * 1e-6, m.x, m.y, m.theta)
 
     def _map(self, _c: str, m: Any) -> None:
         self.map_msg = m
@@ -207,7 +206,10 @@ class _Truth:
 
     @property
     def true_pose(self) -> Pose2D | None:
-        return Pose2D(*self.true_p[-1]) if self.true_p else None
+        if not len(self.true):
+            return None
+        x, y, th = self.true.poses[-1]
+        return Pose2D(float(x), float(y), wrap_angle(float(th)))  # the buffer keeps theta unwrapped
 
 
 class Mission:
@@ -476,9 +478,10 @@ class Mission:
         tp = self.truth.true_pose
         st = self.truth.sim_status
         slam_ate = slam_err = None
-        if len(self.truth.slam_t) >= 2 and len(self.truth.true_t) >= 2:
+        tr, sl = self.truth.true, self.truth.slam
+        if len(sl) >= 2 and len(tr) >= 2:
             try:
-                e, r = associate(self.truth.slam_t, self.truth.slam_p, self.truth.true_t, self.truth.true_p)
+                e, r = associate(sl.t, sl.poses, tr.t, tr.poses)
                 slam_ate = ate_associated(e, r).rmse_m
                 slam_err = ate_associated(e, r, align=False).rmse_m
             except ValueError:
@@ -557,8 +560,8 @@ class Mission:
             self.out / "map.png",
             self.world,
             grid,
-            np.asarray(self.truth.true_p).reshape(-1, 3),
-            np.asarray(self.truth.slam_p).reshape(-1, 3),
+            self.truth.true.poses,
+            self.truth.slam.poses,
             s,
         )
 
