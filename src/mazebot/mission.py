@@ -11,7 +11,8 @@ SE(2)-aligned ``slam_ate_m``).
 
 Artifacts, written as they are made (see :mod:`mazebot.io.atomic`): ``run.log`` (every channel, flushed
 per event), ``summary.json``, ``map.map`` and ``map.png`` (replaced atomically every
-``snapshot_period_s`` of sim time and at the end, in every outcome).
+``snapshot_period_s`` of sim time, at least ``snapshot_wall_s`` of wall time apart, and at the end, in every
+outcome).
 """
 
 from __future__ import annotations
@@ -125,7 +126,10 @@ class ExploreConfig:
         lcm_url: run on this bus on the wall clock instead of a lockstep memq:// bus.
         sim: run the simulator (False when the robot is real).
         progress: print a progress line to stderr.
-        snapshot_period_s: how often summary.json and the maps are rewritten, sim seconds.
+        snapshot_period_s: how often summary.json and the maps are rewritten, sim seconds ...
+        snapshot_wall_s: ... and at least this many wall seconds apart: a headless run goes 10-30x
+            real time, and rewriting a building floor's map and summary every 10 sim-s cost a fifth of
+            its time.
         faults: injected faults (on top of the noise profile).
         noise: the simulated robot's noise profile (None: the realistic default,
         ``sim/profiles/default.yaml``);
@@ -151,6 +155,7 @@ class ExploreConfig:
     sim: bool = True
     progress: bool = True
     snapshot_period_s: float = 10.0
+    snapshot_wall_s: float = 5.0
     faults: FaultConfig = field(default_factory=FaultConfig)
     noise: NoiseProfile | None = None
     controller: ControllerNodeConfig = field(default_factory=ControllerNodeConfig)
@@ -312,6 +317,7 @@ class Mission:
         ctx.bus.drain()
         self._kidnapped = False
         self._last_snapshot_s = -math.inf
+        self._last_snapshot_wall = -math.inf
         self.reason = ""
         self.interrupted = False
 
@@ -417,8 +423,12 @@ class Mission:
         self._maybe_kidnap(t_s)
         if self.viewer is not None:
             self._feed_viewer()
-        if t_s - self._last_snapshot_s >= self.config.snapshot_period_s:
+        cfg = self.config
+        wall = time.perf_counter()
+        if (t_s - self._last_snapshot_s >= cfg.snapshot_period_s
+                and wall - self._last_snapshot_wall >= cfg.snapshot_wall_s):
             self._last_snapshot_s = t_s
+            self._last_snapshot_wall = wall
             s = self.write_artifacts(final=False)
             if self.config.progress:
                 self._progress(s)
