@@ -45,6 +45,7 @@ BAD = [
     ("replan_changed_cells", True, "must be a whole number >= 1"),
     ("escape", 1, "must be a bool"),
     ("escape_early", "yes", "must be a bool"),
+    ("enterable_only", 0, "must be a bool"),
     ("planner", None, "must be a PlannerConfig"),
 ]
 

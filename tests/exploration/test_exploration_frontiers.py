@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mazebot.exploration import find_frontiers, frontier_mask, unknown_space
+from mazebot.exploration.frontiers import enterable
 from mazebot.grid import GridSpec, OccupancyGrid
 
 _CHARS = {"#": 100, ".": -100, "?": 0}
@@ -127,3 +128,35 @@ def test_small_unknown_pockets_are_not_unknown_space() -> None:
     # ... unless pockets that small do not count as unknown space: then only the real frontier is left.
     assert not unknown_space(g, 2)[2, 2] and unknown_space(g, 2)[0, 6]
     assert [cells_of(f) for f in find_frontiers(g, min_unknown_cells=2)] == [[(5, 0), (5, 1), (5, 2), (5, 3)]]
+
+
+def test_a_gap_in_a_wall_narrower_than_the_robot_is_not_enterable() -> None:
+    # 5 cm cells, robot radius 0.1 m (2 cells). Row 3 is a wall hit every 3rd cell (a wall seen at a
+    # grazing angle): its unknown cells lie within 2 cells of a wall cell, so the robot cannot be there.
+    # The same wall with a 7-cell opening (x = 10..16): the opening's middle cell is 4 cells from the
+    # nearest wall cell, so the frontier in front of it is enterable.
+    rows = [
+        "......................",
+        "......................",
+        "......................",
+        "#??#??#??#???????#??#?",
+        "??????????????????????",
+        "??????????????????????",
+        "??????????????????????",
+    ]
+    g = ascii_grid(rows, mpc=0.05)
+    fs = find_frontiers(g)
+    kept = enterable(fs, g, 0.1)
+    assert len(fs) == 6 and len(kept) == 1  # five gap frontiers dropped, the opening's kept
+    assert (13, 2) in cells_of(kept[0])
+    closed = ascii_grid([r.replace("#???????#", "#??#??#?#") for r in rows], mpc=0.05)
+    fs_closed = find_frontiers(closed)
+    assert fs_closed and enterable(fs_closed, closed, 0.1) == []
+    # A robot smaller than a cell fits in any unknown cell that is not a wall cell.
+    assert enterable(fs_closed, closed, 0.04) == fs_closed
+
+
+def test_an_open_frontier_is_enterable_and_occupied_cells_off_the_grid_do_not_exist() -> None:
+    g = ascii_grid(["? ? ? ?", ". . . .", ". . . ."], mpc=0.05)  # unknown along the grid's edge
+    fs = find_frontiers(g)
+    assert enterable(fs, g, 0.1) == fs

@@ -18,7 +18,7 @@ _NONNEGATIVE = ("gain_per_m", "switch_margin_m", "progress_epsilon_m", "home_set
 _FRACTIONS = ("escape_min_wall_fraction", "escape_min_ring_coverage", "escape_min_side_coverage")
 _COUNTS_MIN = {"max_consecutive_failures": 1, "max_home_attempts": 1, "replan_changed_cells": 1,
                "escape_merge_cells": 0}
-_FLAGS = ("escape", "escape_early")
+_FLAGS = ("escape", "escape_early", "enterable_only")
 
 
 def _default_planner() -> PlannerConfig:
@@ -40,6 +40,7 @@ class ExplorerConfig:
         planner: Planner settings used to judge reachability; give the planner node the same.
         min_frontier_size_m: Smallest frontier kept (metres of frontier cells).
         min_unknown_area_m2: Smallest unknown region that counts as unexplored space (square metres).
+        enterable_only: Keep only frontiers the robot could drive into (:func:`.frontiers.enterable`).
         target_search_radius_m: How far from its frontier a target may lie (metres).
         gain_per_m: λ of the cost ``path_length - λ size`` (see :mod:`.targets`).
         switch_margin_m: Hysteresis: a new target must be cheaper by this much (metres of cost).
@@ -72,6 +73,9 @@ class ExplorerConfig:
     # The robot's footprint (pi r^2 = 0.031 m², 13 cells at 5 cm): a smaller unknown pocket (between far
     # LIDAR rays, in a corner) hides nothing the robot could drive into (mazebot choice).
     min_unknown_area_m2: float = math.pi * ROBOT_RADIUS_M**2
+    # A frontier whose unknown cells all lie within the robot radius of a wall cell is a gap in a wall
+    # seen at a grazing angle, not a way in: on the Intel floor, 32 of the 62 frontiers left at the end.
+    enterable_only: bool = True
     # Safe cells keep the robot radius (0.1 m, 3 cells with the boundary) from walls (and, with unknown as
     # obstacles, from unknown cells); 0.4 m leaves room for a target in front of a frontier in a 0.4 m
     # corridor either way, and the LIDAR sees the frontier from there (mazebot choice).

@@ -6,8 +6,9 @@
    moved to the nearest safe cell within the planner's ``start_snap_radius_m`` first, as the planner node
    does with the same config);
 2. frontiers (those of :func:`~.frontiers.find_frontiers`, kept across maps by a
-   :class:`~.frontier_tracker.FrontierTracker`; sizes converted from metres to cells) and one target
-   each (:class:`~.targets.TargetField`), excluding the cells given (blacklisted and reached targets);
+   :class:`~.frontier_tracker.FrontierTracker`; sizes converted from metres to cells; only the
+   enterable ones, :func:`~.frontiers.enterable`, with ``enterable_only``) and one target each
+   (:class:`~.targets.TargetField`), excluding the cells given (blacklisted and reached targets);
 3. in escape mode, the maze's wall box (:func:`~.escape.maze_box`) and its exit (:func:`~.escape.find_exit`).
 
 :class:`ReplanSchedule` says when an evaluation is due (every ``replan_period_s``, early when the map has
@@ -31,7 +32,7 @@ from ..planning import Planner
 from .config import ExplorerConfig
 from .escape import CellBox, ExitGoal, find_exit, is_outside, maze_box
 from .frontier_tracker import FrontierTracker
-from .frontiers import Frontier
+from .frontiers import Frontier, enterable
 from .targets import TargetField, near_owner
 
 
@@ -115,6 +116,8 @@ class MapEvaluator:
         min_unknown = max(1, math.ceil(cfg.min_unknown_area_m2 / (mpc * mpc) - 1e-9))
         self._frontiers.update(grid, min_unknown)
         frontiers = self._frontiers.frontiers(min_cells)
+        if cfg.enterable_only:
+            frontiers = enterable(frontiers, grid, cfg.planner.robot_radius_m)
         owner = near_owner(frontiers, grid.free, grid.spec, cfg.target_search_radius_m)
         start = planner.nearest_safe_cell((pose.x, pose.y), cfg.planner.start_snap_radius_m)
         if start is None:

@@ -12,6 +12,12 @@ approach for autonomous exploration*, CIRA 1997):
   line of frontier cells (a frontier seen at 45°) stays one region (``scipy.ndimage.label``).
 * Regions smaller than ``min_size_cells`` are dropped: single free cells next to unknown ones are mostly
   LIDAR speckle on walls at grazing angles, not openings.
+* A frontier is **enterable** (:func:`enterable`) when one of its cells has a 4-adjacent unknown cell
+  where the robot's disc fits: no occupied cell within the robot radius of that cell's centre (the
+  planner's safe rule, unknown counted as free). Free cells in front of a gap narrower than the robot
+  between two wall cells (a wall seen at a grazing angle is hit every few cells) border unknown cells
+  that are all unsafe: the robot cannot drive in there, and the space behind the gap is not reachable
+  through it; the explorer keeps only enterable frontiers.
 * Unknown space is the unknown cells in 4-connected unknown regions of at least ``min_unknown_cells``
   cells. Smaller pockets — cells between diverging rays far from the robot, corners the rays never reach
   — hide nothing the robot could drive to and would only be chased; they are left out.
@@ -29,6 +35,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ..grid import GridSpec, OccupancyGrid
+from ..planning.distance import BOUNDARY_SLACK
 
 # 8-connectivity for grouping frontier cells into regions.
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -113,3 +120,41 @@ def make_frontier(spec: GridSpec, ix: NDArray[np.integer], iy: NDArray[np.intege
     cells = np.stack([ix, iy], axis=1).astype(np.int64)
     k = int(cells.shape[0])
     return Frontier(cells, (float(np.mean(cx)), float(np.mean(cy))), k, k * spec.meters_per_cell)
+
+
+def enterable(frontiers: list[Frontier], grid: OccupancyGrid, robot_radius_m: float) -> list[Frontier]:
+    """The frontiers with a 4-adjacent unknown cell that has no occupied cell within ``robot_radius_m`` of
+    its centre (see the module docstring), in their order.
+
+    The disc test is the planner's (:func:`~mazebot.planning.distance.safe_from_squared`: squared centre
+    distance in cells above ``r² (1 + slack) + slack``); cells outside the grid are not occupied.
+    """
+    if not frontiers:
+        return []
+    h, w = grid.spec.shape
+    cells = np.concatenate([f.cells for f in frontiers])
+    owner = np.repeat(np.arange(len(frontiers)), [f.size for f in frontiers])
+    steps = np.array([(1, 0), (-1, 0), (0, 1), (0, -1)])
+    nx = (cells[:, 0][:, None] + steps[:, 0]).ravel()
+    ny = (cells[:, 1][:, None] + steps[:, 1]).ravel()
+    no = np.repeat(owner, 4)
+    inside = (nx >= 0) & (nx < w) & (ny >= 0) & (ny < h)
+    nx, ny, no = nx[inside], ny[inside], no[inside]
+    unknown = grid.cells[ny, nx] == 0
+    nx, ny, no = nx[unknown], ny[unknown], no[unknown]
+    r = robot_radius_m / grid.spec.meters_per_cell
+    r2 = r * r * (1.0 + BOUNDARY_SLACK) + BOUNDARY_SLACK
+    k = int(np.floor(np.sqrt(r2)))
+    fits = np.ones(nx.size, dtype=bool)
+    for dx in range(-k, k + 1):
+        for dy in range(-k, k + 1):
+            if dx * dx + dy * dy > r2:
+                continue
+            x, y = nx + dx, ny + dy
+            ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+            occ = np.zeros(nx.size, dtype=bool)
+            occ[ok] = grid.cells[y[ok], x[ok]] > 0
+            fits &= ~occ
+    keep = np.zeros(len(frontiers), dtype=bool)
+    keep[no[fits]] = True
+    return [f for f, k_ in zip(frontiers, keep) if k_]
