@@ -102,6 +102,11 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument(
+        "--loop-closure",
+        action="store_true",
+        help="the SLAM node's loop-closing back end, live (mazebot node slam --loop-closure; default off)",
+    )
+    p.add_argument(
         "--ideal",
         action="store_true",
         help="the ideal robot (exact wheels, no slip, no jitter; the simulator before issue 20)",
@@ -224,6 +229,16 @@ def _roomy_cell_m(cfg: Any, min_travel_m: float) -> float:
     return round(n * cfg.meters_per_cell, 6)
 
 
+def _slam_config(args: argparse.Namespace) -> Any:
+    """The SLAM node's settings the arguments ask for (None: the mission's default)."""
+    if not args.loop_closure:
+        return None
+    from ..nodes.slam_node import SlamNodeConfig
+    from ..slam.config import LoopClosureConfig
+
+    return SlamNodeConfig(loop_closure=LoopClosureConfig())
+
+
 def cmd_explore(args: argparse.Namespace) -> int:
     import sys
 
@@ -274,6 +289,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         faults=faults,
         noise=noise,
+        slam=_slam_config(args),
     )
     mission = Mission(cfg)
     summary, code = mission.run()

@@ -143,6 +143,12 @@ def register(sub: Any) -> None:
         metavar="S",
         help="odometry stamps are this late, seconds (moved by -S, as mazebot slam --sync S; default 0)",
     )
+    sl.add_argument(
+        "--loop-closure",
+        action="store_true",
+        help="full SLAM: the loop-closing back end, its corrections published at once (a large one "
+        "announced as a relocalization: SLAM_STATUS 1 then 3); default off",
+    )
     sl.add_argument("--seed", type=nonneg_int, default=0, help="filter seed (default 0)")
     sl.add_argument(
         "--timing",
@@ -236,7 +242,7 @@ def _slam(host: Any, args: argparse.Namespace) -> Any:
 
     from ..nodes.mbot_slam import MbotSlamNode, MbotSlamOptions
     from ..nodes.slam_node import SlamNodeConfig
-    from ..slam.config import SlamConfig
+    from ..slam.config import LoopClosureConfig, SlamConfig
 
     if args.timing:
         from ..io.outputs import output_file
@@ -287,6 +293,7 @@ def _slam(host: Any, args: argparse.Namespace) -> Any:
         sync_clocks=args.sync_clocks,
         odometry_lag_s=args.odometry_lag,
         publish_after_pose=True,
+        loop_closure=LoopClosureConfig() if args.loop_closure else None,
     )
     host.watch("LIDAR", 1.0)
     host.watch(args.odometry_channel, 0.5)

@@ -14,6 +14,16 @@ The MBot's message set, so MBot tools read it:
 * ``SLAM_RESET`` (``mbot_slam_reset_t``): restart in the requested mode (``slam_map_location`` is the
   map for localization; ``retain_pose`` keeps the current pose as the start).
 
+Loop closure (``SlamNodeConfig.loop_closure``, full SLAM only, off by default): every filter update is
+handed to the back end (:func:`mazebot.slam.backend.feed`) right after its SLAM_POSE is published, with
+at most ``loop_closure_max_matches`` scan-to-submap matches (or one graph solution) per update, so the
+scan's LIDAR -> SLAM_POSE time does not include it. A correction moves the filter onto the optimised pose
+and the map re-rendered from the graph (:func:`~mazebot.slam.backend.adopt`); the node then publishes the
+corrected SLAM_POSE (the same scan's utime) and SLAM_MAP at once, and when the pose moved by more than
+``jump_signal_m`` / ``jump_signal_rad`` it says so the way a relocalization does: SLAM_STATUS slam_mode 1
+then the mode again, back to back (the controller drops its path and stops, the exploration node asks for
+its goal again from the new pose). Smaller corrections go out unannounced.
+
 A scan is processed once odometry covers its ``utime`` (the end of its revolution); scans wait in a
 short queue meanwhile, and a scan that waits too long is dropped and counted. Cleaning and deskew are
 :class:`~mazebot.slam.pipeline.ScanPipeline`'s, as offline. :attr:`SlamNode.stats` counts everything;
@@ -23,11 +33,12 @@ short queue meanwhile, and a scan that waits too long is dropped and counted. Cl
 from __future__ import annotations
 
 import collections
+import importlib
 import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,7 +48,7 @@ from ..grid import GridSpec, OccupancyGrid
 from ..msgs import lidar_t, mbot_slam_reset_t, pose2D_t, slam_status_t
 from ..msgs.codec import particles_payload
 from ..runner import NodeContext
-from ..slam.config import MBOT_ACTION_ONLY, SlamConfig, SlamMode
+from ..slam.config import MBOT_ACTION_ONLY, LoopClosureConfig, PoseGraphSolver, SlamConfig, SlamMode
 from ..slam.offline import timing_summary
 from ..slam.pipeline import ScanPipeline
 from ..slam.poses import PoseBuffer
@@ -46,6 +57,9 @@ from ..slam.slam import Slam, warmup
 from .convert import grid_to_msg
 from .latency import LatencyLog, ScanTiming
 from .odometry_clock import OdometryClock, extrapolated
+
+if TYPE_CHECKING:  # the back end (scipy, 0.6 s to import) is imported when loop closure is on
+    from ..slam.backend import LoopClosure
 
 
 @dataclass(frozen=True)
@@ -78,6 +92,15 @@ class SlamNodeConfig:
         holds up a scan that arrives meanwhile (as the MBot's SLAM publishes its pose, then its map);
         their timers still publish them when no scan has been processed for 0.5 s. False (the default,
         and the lockstep run's): on their timers.
+    loop_closure: run the loop-closing back end (:mod:`mazebot.slam.backend`) in full SLAM and hand its
+        corrections to the filter (``correct_filter`` is set whatever the config says: the node's point
+        is to publish the corrected pose and map); None (the default): no back end.
+    loop_closure_max_matches: the back end's work per update: at most this many scan-to-submap matches,
+        or one solution of the graph with its re-render (:meth:`~mazebot.slam.backend.LoopClosure.step`'s
+        ``max_matches``, as ``mazebot.slam.offline.run``'s ``backend_max_matches``); None:
+        :data:`mazebot.slam.backend.LIVE_MAX_MATCHES`.
+    jump_signal_m, jump_signal_rad: a correction that moves the published pose by more than either is
+        announced on SLAM_STATUS as a relocalization (see the module docstring).
     """
 
     mode: SlamMode = SlamMode.FULL
@@ -98,6 +121,10 @@ class SlamNodeConfig:
     sync_clocks: bool = False
     odometry_lag_s: float = 0.0
     publish_after_pose: bool = False
+    loop_closure: LoopClosureConfig | None = None
+    loop_closure_max_matches: int | None = None
+    jump_signal_m: float = 0.05
+    jump_signal_rad: float = 0.05
 
 
 @dataclass
@@ -123,7 +150,15 @@ class SlamNode:
             raise InputError("slam node: map_rate_hz and status_rate_hz must be positive")
         if not 0.0 <= config.odometry_extrapolation_s < 1.0:
             raise InputError("slam node: odometry_extrapolation_s must lie in [0, 1) s")
+        if config.loop_closure_max_matches is not None and config.loop_closure_max_matches < 1:
+            raise InputError("slam node: loop_closure_max_matches must be at least 1")
+        if not (config.jump_signal_m >= 0 and config.jump_signal_rad >= 0):
+            raise InputError("slam node: jump_signal_m and jump_signal_rad must be >= 0")
         warmup()
+        if config.loop_closure is not None:  # imported now, not in the first scan's or closure's handling
+            importlib.import_module("mazebot.slam.backend")
+            if config.loop_closure.solver is PoseGraphSolver.GTSAM:
+                importlib.import_module("gtsam")  # 0.25 s
         self.odom = PoseBuffer(max_age_s=config.odom_history_s)
         self.pipeline = ScanPipeline(config.slam.lidar)
         self._queue: collections.deque[tuple[CleanScan, _Received]] = collections.deque()
@@ -139,6 +174,13 @@ class SlamNode:
         self._particles_utime: int | None = None
         self._lost = False
         self.slam = self._make_slam(config.mode, config.map_path, None)
+        # The loop-closing back end, for the filter it was made for (a reset makes a new filter: a new one).
+        self.backend: LoopClosure | None = None
+        self._backend_slam: Slam | None = None
+        self._relocs = 0  # the filter's relocalizations at its previous update (a weak edge after one)
+        self.backend_s: list[float] = []  # per update with the back end on: its time (s) ...
+        self.with_backend_s: list[float] = []  # ... and the filter's update and its time together
+        self.jumps: list[tuple[float, float]] = []  # per correction handed to the filter: (m, rad) moved
         bus = ctx.bus
         self._decode_lidar = bus.decoder_for(lidar_t)  # timed in _on_lidar_raw
         bus.subscribe_raw(config.lidar_channel, self._on_lidar_raw)
@@ -278,7 +320,60 @@ class SlamNode:
             self._last_pose_s = self.ctx.clock.now_s()
             if self.slam.mode is not SlamMode.LOCALIZE:
                 self._map_dirty = True
+            if self.config.loop_closure is not None and self.slam.mode is SlamMode.FULL:
+                self._loop_closure(res.pose, local, utime, self.update_s[-1])
         self._publish_due()
+
+    def _loop_closure(self, pose: np.ndarray, local: Any, utime: int, update_s: float) -> None:
+        """The back end's share of one update (after its SLAM_POSE; ``update_s``: the filter's time for
+        it); a correction is published at once."""
+        assert self.config.loop_closure is not None
+        from ..slam.backend import LoopClosure, feed
+
+        if self._backend_slam is not self.slam:  # the first update, or a new filter after a reset
+            if self.backend is not None:
+                self.counters["loop_closure_restarts"] += 1
+            c = self.slam.cfg
+            lc = replace(self.config.loop_closure, correct_filter=True)
+            self.backend = LoopClosure(lc, c.mapping, c.sensor)
+            self._backend_slam = self.slam
+            self._relocs = self.slam.relocalizations
+        assert self.backend is not None
+        t0 = time.perf_counter()
+        before = self.slam.pose.copy()
+        corr = feed(
+            self.backend,
+            self.slam,
+            pose,
+            local,
+            weak=self.slam.relocalizations != self._relocs,
+            max_matches=self.max_matches,
+        )
+        self._relocs = self.slam.relocalizations
+        self.backend_s.append(time.perf_counter() - t0)
+        self.with_backend_s.append(update_s + self.backend_s[-1])
+        if corr is None:
+            return
+        after = self.slam.pose
+        moved_m = math.hypot(after[0] - before[0], after[1] - before[1])
+        moved_rad = abs(math.remainder(after[2] - before[2], 2 * math.pi))
+        self.jumps.append((moved_m, moved_rad))
+        msg = pose2D_t()
+        msg.utime = utime
+        msg.x, msg.y, msg.theta = (float(v) for v in after)
+        self.ctx.bus.publish(channels.SLAM_POSE, msg)
+        self._map_dirty = True
+        self._publish_map(self.ctx.clock.now_s())
+        self._due.discard("map")
+        if moved_m > self.config.jump_signal_m or moved_rad > self.config.jump_signal_rad:
+            # The relocalization signal (mode 1, then the mode): consumers drop what they planned.
+            self.counters["jumps_signalled"] += 1
+            status = slam_status_t()
+            status.utime = self.ctx.clock.now_utime()
+            status.slam_mode = MBOT_ACTION_ONLY
+            status.map_path = self.map_path or ""
+            self.ctx.bus.publish(channels.SLAM_STATUS, status)
+            self._publish_status(0.0)
 
     def _deskew(self, scan: CleanScan, ahead_s: float) -> tuple[np.ndarray, Any] | None:
         """Odometry at the scan's time (on the odometry's clock; carried on ``ahead_s`` past the newest
@@ -372,14 +467,46 @@ class SlamNode:
         }
 
     def summary(self) -> dict[str, Any]:
-        """Counters, per-update timing (ms) and the filter's own counters, for a run's summary."""
-        return {
+        """Counters, per-update timing (ms) and the filter's own counters, for a run's summary (with the
+        back end on, its ``loop_closure`` entry too)."""
+        out = {
             "mode": self.slam.mode.value,
             "particles": int(self.slam.particles.shape[0]),
             "update_time": timing_summary(np.asarray(self.update_s)),
             "stats": self.stats,
             "filter": self.slam.stats(),
         }
+        if self.config.loop_closure is not None:
+            out["loop_closure"] = self.loop_closure_summary()
+        return out
+
+    @property
+    def max_matches(self) -> int:
+        """The back end's bound per update (``loop_closure_max_matches`` or the back end's default)."""
+        from ..slam.backend import LIVE_MAX_MATCHES
+
+        m = self.config.loop_closure_max_matches
+        return LIVE_MAX_MATCHES if m is None else m
+
+    def loop_closure_summary(self) -> dict[str, Any]:
+        """The back end's summary (:meth:`LoopClosure.summary`; its ``optimize_time`` is the time per
+        closure handed to the filter, re-render included), its time per update (``step_time``), the filter
+        update and the back end together (``update_with_backend_time``), and the corrections' sizes."""
+        out: dict[str, Any] = self.backend.summary() if self.backend is not None else {}
+        j = np.asarray(self.jumps, dtype=np.float64).reshape(-1, 2)
+        out.update(
+            {
+                "max_matches_per_update": self.max_matches,
+                "backlog": self.backend.backlog if self.backend is not None else 0,
+                "step_time": timing_summary(np.asarray(self.backend_s)),
+                "update_with_backend_time": timing_summary(np.asarray(self.with_backend_s)),
+                "corrections_applied": int(j.shape[0]),
+                "jumps_signalled": int(self.counters["jumps_signalled"]),
+                "max_jump_m": float(j[:, 0].max()) if j.size else 0.0,
+                "max_jump_rad": float(j[:, 1].max()) if j.size else 0.0,
+            }
+        )
+        return out
 
 
 __all__ = ["SlamNode", "SlamNodeConfig"]

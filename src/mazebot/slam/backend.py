@@ -47,7 +47,20 @@ from .submaps import Submap, build_submap, nearest_node, render, scan_consistenc
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Closure", "ClosureChecks", "Correction", "LoopClosure", "LoopClosureStats"]
+# The SLAM node's bound on the back end's work per filter update (SlamNodeConfig.loop_closure_max_matches):
+# one scan-to-submap match, or one solution of the graph, per update.
+LIVE_MAX_MATCHES = 1
+
+__all__ = [
+    "LIVE_MAX_MATCHES",
+    "Closure",
+    "ClosureChecks",
+    "Correction",
+    "LoopClosure",
+    "LoopClosureStats",
+    "adopt",
+    "feed",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -323,9 +336,13 @@ class LoopClosure:
         """Search the new nodes for closures; optimise when closures are pending (rate-limited).
 
         ``max_matches`` bounds the step's work: at most that many scan-to-submap matches run (the search of
-        a node may stop between two of its submaps and go on at the next step), and the optimisation, when
-        due, runs only in a step that matched nothing (a bounded-time step: one match or one solve). None
-        does all that is pending. Whatever is left waits in the queue (:attr:`backlog`)."""
+        a node may stop between two of its submaps and go on at the next step), or, when an optimisation
+        is due, that alone (a bounded-time step: matches or one solve; a solve waiting for the queue to
+        empty never came while the searches fell behind the nodes: 0 solutions in two laps of the ring
+        corridor at one match per update). None does all that is pending. Whatever is left waits in the
+        queue (:attr:`backlog`)."""
+        if max_matches is not None and optimize and self._solve_due:
+            return self.optimize()
         done = 0
         while (self._to_search or self._job is not None) and (max_matches is None or done < max_matches):
             if self._job is None:
@@ -336,9 +353,14 @@ class LoopClosure:
                 done += 1
         if max_matches is not None and done:
             return None
-        if optimize and self._pending and self._since_opt >= self.cfg.optimize_every_nodes:
+        if optimize and self._solve_due:
             return self.optimize()
         return None
+
+    @property
+    def _solve_due(self) -> bool:
+        """Closures wait for a solution, and ``optimize_every_nodes`` nodes came since the last one."""
+        return bool(self._pending) and self._since_opt >= self.cfg.optimize_every_nodes
 
     @property
     def backlog(self) -> int:
@@ -697,3 +719,33 @@ def adopt(slam: Any, grid: OccupancyGrid, pose: ArrayLike) -> None:
         slam.field.rebuild(grid)
     slam.cloud.move(slam.pose, p)
     slam._set_pose(p)
+
+
+def feed(
+    back: LoopClosure,
+    slam: Any,
+    pose: ArrayLike,
+    scan: LocalScan,
+    *,
+    weak: bool = False,
+    max_matches: int | None = None,
+) -> Correction | None:
+    """One filter update through the back end, as the offline run and the SLAM node both do it: ``pose``
+    and ``scan`` become a node unless the filter is lost (a lost filter holds its pose on odometry and
+    maps nothing); the pending work runs (:meth:`LoopClosure.step`, at most ``max_matches`` matches); and
+    with ``LoopClosureConfig.correct_filter`` a correction is handed to the filter (:func:`adopt`, on the
+    map re-rendered from the nodes' scans; that time is added to the closure's ``optimize_time``).
+
+    ``weak``: the filter relocalised since its last update (:meth:`LoopClosure.add`). Returns the
+    correction handed to the filter, None when there was none (or it was not handed back).
+    """
+    if not slam.lost:
+        back.add(pose, scan, weak=weak)
+    corr = back.step(max_matches=max_matches)
+    if corr is None or not back.cfg.correct_filter:
+        return None
+    t1 = time.perf_counter()
+    adopt(slam, back.render_nodes(slam.grid.spec if slam.grid is not None else None), corr.apply(slam.pose))
+    back.stats.corrections += 1
+    back.stats.optimize_seconds[-1] += time.perf_counter() - t1  # a closure's time includes the re-render
+    return corr

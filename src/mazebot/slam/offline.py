@@ -130,7 +130,7 @@ def run(
                 if keep_scans:
                     kept.append(local)
                 if back is not None:
-                    handed.append(not slam.lost)  # a lost filter's pose is not a node (_back_step)
+                    handed.append(not slam.lost)  # a lost filter's pose is not a node (feed)
                     back_s.append(_back_step(back, slam, res, local, relocs, backend_max_matches))
                     relocs = slam.relocalizations
         if progress is not None:
@@ -181,21 +181,12 @@ def _back_step(
     relocs: int,
     max_matches: int | None = None,
 ) -> float:
-    """Hand one update to the back end, run its pending work (at most ``max_matches`` matches), and apply a
-    correction; returns its time (s)."""
-    t0 = time.perf_counter()
-    if not slam.lost:  # a lost filter holds its pose on odometry and maps nothing: not a node
-        back.add(res.pose, scan, weak=slam.relocalizations != relocs)
-    corr = back.step(max_matches=max_matches)
-    if corr is not None and back.cfg.correct_filter:
-        from .backend import adopt
+    """Hand one update to the back end (:func:`~mazebot.slam.backend.feed`: a node, its pending work, at
+    most ``max_matches`` matches, a correction applied); returns its time (s)."""
+    from .backend import feed
 
-        t1 = time.perf_counter()
-        adopt(
-            slam, back.render_nodes(slam.grid.spec if slam.grid is not None else None), corr.apply(slam.pose)
-        )
-        back.stats.corrections += 1
-        back.stats.optimize_seconds[-1] += time.perf_counter() - t1  # a closure's time includes the re-render
+    t0 = time.perf_counter()
+    feed(back, slam, res.pose, scan, weak=slam.relocalizations != relocs, max_matches=max_matches)
     return time.perf_counter() - t0
 
 
