@@ -80,3 +80,20 @@ def test_occupancy_counts_and_value_at() -> None:
     assert g.value_at(9.0, 9.0, default=7) == 7
     with pytest.raises(ConfigError, match="shape"):
         OccupancyGrid(g.spec, np.zeros((3, 3)))
+
+
+def test_window_is_whole_cells_of_the_grid_round_a_point() -> None:
+    spec = GridSpec(-30.0, -30.0, 0.05, 1000, 1000)
+    w = spec.window(-5.93, -1.01, 10.0, 10.0)
+    assert w.meters_per_cell == 0.05 and 200 <= w.width <= 201 and 200 <= w.height <= 201
+    # Same lattice: the window's cells are cells of the grid.
+    kx = (w.origin_x - spec.origin_x) / 0.05
+    ky = (w.origin_y - spec.origin_y) / 0.05
+    assert abs(kx - round(kx)) < 1e-9 and abs(ky - round(ky)) < 1e-9
+    x0, x1, y0, y1 = w.extent
+    assert x0 <= -10.93 and x1 >= -0.93 and y0 <= -6.01 and y1 >= 3.99
+    # A box that holds the grid gives the grid; a box past its corner gives the corner's cells.
+    small = GridSpec(0.0, 0.0, 0.05, 60, 40)
+    assert small.window(1.5, 1.0, 10.0, 10.0) == small
+    corner = small.window(-1.0, -1.0, 2.2, 2.2)
+    assert (corner.origin_x, corner.origin_y, corner.width, corner.height) == (0.0, 0.0, 3, 3)  # x, y <= 0.1

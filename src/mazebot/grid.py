@@ -86,6 +86,18 @@ class GridSpec:
     def contains_world(self, x: ArrayLike, y: ArrayLike) -> NDArray[np.bool_]:
         return self.contains(*self.world_to_cell(x, y))
 
+    def window(self, x: float, y: float, width_m: float, height_m: float) -> GridSpec:
+        """The part of this grid within a ``width_m`` x ``height_m`` box centred on ``(x, y)``: whole cells
+        of this grid (same lattice, so cells copy across unchanged), at least one; the whole grid when the
+        box holds it."""
+        mpc = self.meters_per_cell
+        ix0, iy0 = self.world_to_cell_scalar(x - width_m / 2, y - height_m / 2)
+        ix1, iy1 = self.world_to_cell_scalar(x + width_m / 2, y + height_m / 2)
+        ix0, iy0 = min(max(ix0, 0), self.width - 1), min(max(iy0, 0), self.height - 1)
+        ix1, iy1 = min(max(ix1, ix0), self.width - 1), min(max(iy1, iy0), self.height - 1)
+        ox, oy = self.origin_x + ix0 * mpc, self.origin_y + iy0 * mpc
+        return GridSpec(ox, oy, mpc, ix1 - ix0 + 1, iy1 - iy0 + 1)
+
 
 @dataclass(slots=True)
 class OccupancyGrid:

@@ -245,9 +245,17 @@ class Mission:
             self.sim = SimNode(ctx, self.world, self._sim_config(), sim_seed)
         self.odometry = OdometryNode(ctx, OdometryNodeConfig())
         slam_cfg = config.slam or SlamNodeConfig()
+        # The SLAM map starts as the MBot's (10 m x 10 m round the start) on the world's cells, so the map
+        # frame is the world frame, and grows as the robot sees more: on a building floor of 1000 x 1000
+        # world cells it ended at 600 x 700, and the run went 15.6x real time instead of 12.6x (the same
+        # machine, loaded), every whole-map step (planner, frontiers, map messages) the smaller for it.
+        mapping = slam_cfg.slam.mapping
+        grid = slam_cfg.grid or self.world.grid.spec.window(
+            self.home.x, self.home.y, mapping.width_m, mapping.height_m
+        )
         slam_cfg = replace(
             slam_cfg,
-            grid=slam_cfg.grid or self.world.grid.spec,
+            grid=grid,
             seed=slam_seed,
             **({"particles": config.particles} if config.particles else {}),
         )
