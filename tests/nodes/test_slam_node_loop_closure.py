@@ -114,6 +114,8 @@ def test_closures_found_applied_and_published_at_once(on: Run) -> None:
     assert lc["accepted"] > 0 and lc["corrections"] > 0
     assert lc["corrections_applied"] == lc["corrections"] == len(on.node.jumps)
     assert lc["step_time"]["max_ms"] > 0 and lc["optimize_time"]["n"] == lc["optimizations"]
+    back = on.node.backend
+    assert back is not None and not back._traj_scan and len(back._scans) == back.n_nodes  # nodes' scans only
     # Each correction: the scan's SLAM_POSE again, moved, then the re-rendered map, then the signal.
     ev = on.events
     repeats = [k for k in range(1, len(ev)) if ev[k][0] == ch.SLAM_POSE

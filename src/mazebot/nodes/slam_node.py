@@ -335,7 +335,7 @@ class SlamNode:
                 self.counters["loop_closure_restarts"] += 1
             c = self.slam.cfg
             lc = replace(self.config.loop_closure, correct_filter=True)
-            self.backend = LoopClosure(lc, c.mapping, c.sensor)
+            self.backend = LoopClosure(lc, c.mapping, c.sensor, keep_scans=False)  # live: bounded memory
             self._backend_slam = self.slam
             self._relocs = self.slam.relocalizations
         assert self.backend is not None

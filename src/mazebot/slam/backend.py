@@ -225,6 +225,10 @@ class LoopClosure:
         cfg: the back end's settings.
         mapping: the filter's mapping settings (submaps and re-rendered maps are traced the same way).
         sensor: the filter's sensor model (the polish's likelihood field).
+        keep_scans: keep every scan given to :meth:`add`, for :meth:`render_all` and :meth:`choose` at the
+            end of a run. False (the SLAM node): only the nodes' scans are kept (an hour of 8 Hz scans is
+            0.4 GB, a node every 0.2 m of travel a twentieth of that); then :meth:`render_all` draws the
+            nodes' scans (:meth:`render_nodes`) and :meth:`choose` keeps the filter's trajectory.
     """
 
     def __init__(
@@ -233,8 +237,11 @@ class LoopClosure:
         mapping: MappingConfig,
         sensor: SensorModelConfig,
         checks: ClosureChecks | None = None,
+        *,
+        keep_scans: bool = True,
     ) -> None:
         self.cfg = cfg
+        self.keep_scans = keep_scans
         self.checks = checks if checks is not None else ClosureChecks()
         self.mapping = mapping
         self.sensor = sensor
@@ -284,7 +291,8 @@ class LoopClosure:
         assert self._last_frame is not None
         self._traj_node.append(self.graph.n_nodes - 1)
         self._traj_rel.append(relative(self._last_frame, p))
-        self._traj_scan.append(scan)
+        if self.keep_scans:
+            self._traj_scan.append(scan)
         return made
 
     def _new_node(
@@ -646,6 +654,8 @@ class LoopClosure:
 
     def render_all(self, spec: GridSpec | None = None) -> OccupancyGrid:
         """The map traced from every scan given to :meth:`add` at its optimised pose (the final map)."""
+        if not self.keep_scans:
+            return self.render_nodes(spec)
         traj = self.trajectory()
         return render(traj, self._traj_scan, self.mapping, _grown(spec, traj, self._traj_scan, self.mapping))
 
