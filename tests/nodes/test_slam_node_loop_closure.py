@@ -1,8 +1,8 @@
 """The SLAM node's live loop closure (SlamNodeConfig.loop_closure) on the in-memory bus, on the room's loop
 driven twice and more with exact truth (slam_worlds): closures found and handed to the filter, the
 corrected pose and map published at once, a correction announced the way a relocalization is (SLAM_STATUS
-1 then 3) so that the controller drops its path, the published trajectory no worse, and with the back end
-off (or in a mode other than full SLAM) nothing of it."""
+1 then 3) so that the controller drops its path, small ones kept in the graph, the published trajectory no
+worse, and with the back end off (or in a mode other than full SLAM) nothing of it."""
 
 from __future__ import annotations
 
@@ -104,15 +104,17 @@ def off() -> Run:
 
 @pytest.fixture(scope="module")
 def on() -> Run:
-    # Every correction announced (threshold 0), a controller listening.
-    return _run(SlamNodeConfig(particles=100, loop_closure=LC, jump_signal_m=0.0, jump_signal_rad=0.0),
-                controller=True)
+    # Every solution handed back and announced (thresholds 0: the room's corrections are millimetres), a
+    # controller listening.
+    cfg = SlamNodeConfig(particles=100, loop_closure=LC, loop_closure_min_shift_m=0.0,
+                         loop_closure_min_shift_rad=0.0)
+    return _run(cfg, controller=True)
 
 
 def test_closures_found_applied_and_published_at_once(on: Run) -> None:
     lc = on.node.summary()["loop_closure"]
     assert lc["accepted"] > 0 and lc["corrections"] > 0
-    assert lc["corrections_applied"] == lc["corrections"] == len(on.node.jumps)
+    assert lc["corrections_applied"] == lc["corrections"] == lc["optimizations"] == len(on.node.jumps)
     assert lc["step_time"]["max_ms"] > 0 and lc["optimize_time"]["n"] == lc["optimizations"]
     back = on.node.backend
     assert back is not None and not back._traj_scan and len(back._scans) == back.n_nodes  # nodes' scans only
@@ -149,16 +151,28 @@ def test_published_trajectory_no_worse_with_closures(on: Run, off: Run) -> None:
     assert g is not None and np.median(sw.wall_distances(g)) < 0.05
 
 
-def test_small_corrections_are_not_announced() -> None:
-    # The room's corrections are millimetres (the default threshold, 5 cm, announces none of them): a
-    # threshold of 5 mm and 0.005 rad.
-    run = _run(SlamNodeConfig(particles=100, loop_closure=LC, jump_signal_m=0.005, jump_signal_rad=0.005))
+def test_small_corrections_stay_in_the_graph(on: Run) -> None:
+    """Over the threshold: handed back and announced; under it: neither (the filter keeps its map)."""
+    small = max(j[0] for j in on.node.jumps) * 0.5  # a threshold some corrections of ``on`` pass
+    cfg = SlamNodeConfig(particles=100, loop_closure=LC, loop_closure_min_shift_m=small,
+                         loop_closure_min_shift_rad=math.inf)
+    run = _run(cfg)
     lc = run.node.summary()["loop_closure"]
-    assert lc["corrections"] > 0
-    big = [j for j in run.node.jumps if j[0] > 0.005 or j[1] > 0.005]
-    assert lc["jumps_signalled"] == len(big) < lc["corrections"]
+    assert lc["optimizations"] > lc["corrections"] > 0 and lc["corrections_kept_in_graph"] > 0
+    assert all(j[0] > small for j in run.node.jumps) and len(run.node.jumps) == lc["corrections"]
     statuses = [int(m.slam_mode) for c, m in run.events if c == ch.SLAM_STATUS]
-    assert statuses.count(MBOT_ACTION_ONLY) == len(big)
+    assert statuses.count(MBOT_ACTION_ONLY) == lc["jumps_signalled"] == lc["corrections"]
+
+
+def test_every_correction_kept_in_the_graph_changes_nothing(off: Run) -> None:
+    """Thresholds no solution passes: the back end runs, and the published poses are those without it."""
+    run = _run(SlamNodeConfig(particles=100, loop_closure=LC, loop_closure_min_shift_m=math.inf,
+                              loop_closure_min_shift_rad=math.inf))
+    lc = run.node.summary()["loop_closure"]
+    assert lc["optimizations"] > 0 and lc["corrections"] == 0
+    t_on, p_on = _published(run)
+    t_off, p_off = _published(off)
+    assert np.array_equal(t_on, t_off) and np.array_equal(p_on, p_off)
 
 
 def test_off_no_back_end_and_no_signal(off: Run) -> None:
@@ -175,8 +189,8 @@ def test_bad_settings_are_one_line_errors() -> None:
     ls = Lockstep()
     with pytest.raises(InputError, match="loop_closure_max_matches"):
         SlamNode(ls.ctx, SlamNodeConfig(loop_closure=LC, loop_closure_max_matches=0))
-    with pytest.raises(InputError, match="jump_signal"):
-        SlamNode(ls.ctx, SlamNodeConfig(loop_closure=LC, jump_signal_m=-1.0))
+    with pytest.raises(InputError, match="loop_closure_min_shift"):
+        SlamNode(ls.ctx, SlamNodeConfig(loop_closure=LC, loop_closure_min_shift_m=-1.0))
 
 
 def test_no_back_end_outside_full_slam() -> None:

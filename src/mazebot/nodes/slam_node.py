@@ -17,12 +17,17 @@ The MBot's message set, so MBot tools read it:
 Loop closure (``SlamNodeConfig.loop_closure``, full SLAM only, off by default): every filter update is
 handed to the back end (:func:`mazebot.slam.backend.feed`) right after its SLAM_POSE is published, with
 at most ``loop_closure_max_matches`` scan-to-submap matches (or one graph solution) per update, so the
-scan's LIDAR -> SLAM_POSE time does not include it. A correction moves the filter onto the optimised pose
-and the map re-rendered from the graph (:func:`~mazebot.slam.backend.adopt`); the node then publishes the
-corrected SLAM_POSE (the same scan's utime) and SLAM_MAP at once, and when the pose moved by more than
-``jump_signal_m`` / ``jump_signal_rad`` it says so the way a relocalization does: SLAM_STATUS slam_mode 1
-then the mode again, back to back (the controller drops its path and stops, the exploration node asks for
-its goal again from the new pose). Smaller corrections go out unannounced.
+scan's LIDAR -> SLAM_POSE time does not include it. A solution that moves the filter's pose by more than
+``loop_closure_min_shift_m`` or ``loop_closure_min_shift_rad`` moves the filter onto the optimised pose and
+the map re-rendered from the graph's nodes (:func:`~mazebot.slam.backend.adopt`); the node then publishes
+the corrected SLAM_POSE (the same scan's utime) and SLAM_MAP at once, and says so the way a
+relocalization does: SLAM_STATUS slam_mode 1 then the mode again, back to back (the controller drops its
+path and stops, the exploration node asks for its goal again from the new pose). A smaller one stays in
+the graph (:meth:`~mazebot.slam.backend.LoopClosure.decline`): the filter already agrees with its own map
+that closely, and the map re-rendered from the nodes' scans (a sixth of the scans) knows fewer cells: on
+``mazebot explore --maze 3 --size 10x10 --loops 0.3 --seed 1``, whose corrections all moved the pose less
+than 3.1 cm, handing every one back ended at coverage 0.989 against 0.998 without the back end; with this
+threshold the run is the one without it, byte for byte.
 
 A scan is processed once odometry covers its ``utime`` (the end of its revolution); scans wait in a
 short queue meanwhile, and a scan that waits too long is dropped and counted. Cleaning and deskew are
@@ -99,8 +104,9 @@ class SlamNodeConfig:
         or one solution of the graph with its re-render (:meth:`~mazebot.slam.backend.LoopClosure.step`'s
         ``max_matches``, as ``mazebot.slam.offline.run``'s ``backend_max_matches``); None:
         :data:`mazebot.slam.backend.LIVE_MAX_MATCHES`.
-    jump_signal_m, jump_signal_rad: a correction that moves the published pose by more than either is
-        announced on SLAM_STATUS as a relocalization (see the module docstring).
+    loop_closure_min_shift_m, loop_closure_min_shift_rad: a graph solution that would move the pose by
+        more than either is handed to the filter, published and announced on SLAM_STATUS as a
+        relocalization; a smaller one stays in the graph (see the module docstring). 0, 0: every one.
     """
 
     mode: SlamMode = SlamMode.FULL
@@ -123,8 +129,8 @@ class SlamNodeConfig:
     publish_after_pose: bool = False
     loop_closure: LoopClosureConfig | None = None
     loop_closure_max_matches: int | None = None
-    jump_signal_m: float = 0.05
-    jump_signal_rad: float = 0.05
+    loop_closure_min_shift_m: float = 0.05
+    loop_closure_min_shift_rad: float = 0.05
 
 
 @dataclass
@@ -152,8 +158,10 @@ class SlamNode:
             raise InputError("slam node: odometry_extrapolation_s must lie in [0, 1) s")
         if config.loop_closure_max_matches is not None and config.loop_closure_max_matches < 1:
             raise InputError("slam node: loop_closure_max_matches must be at least 1")
-        if not (config.jump_signal_m >= 0 and config.jump_signal_rad >= 0):
-            raise InputError("slam node: jump_signal_m and jump_signal_rad must be >= 0")
+        if not (config.loop_closure_min_shift_m >= 0 and config.loop_closure_min_shift_rad >= 0):
+            raise InputError(
+                "slam node: loop_closure_min_shift_m and loop_closure_min_shift_rad must be >= 0"
+            )
         warmup()
         if config.loop_closure is not None:  # imported now, not in the first scan's or closure's handling
             importlib.import_module("mazebot.slam.backend")
@@ -348,6 +356,8 @@ class SlamNode:
             local,
             weak=self.slam.relocalizations != self._relocs,
             max_matches=self.max_matches,
+            min_shift_m=self.config.loop_closure_min_shift_m,
+            min_shift_rad=self.config.loop_closure_min_shift_rad,
         )
         self._relocs = self.slam.relocalizations
         self.backend_s.append(time.perf_counter() - t0)
@@ -365,15 +375,15 @@ class SlamNode:
         self._map_dirty = True
         self._publish_map(self.ctx.clock.now_s())
         self._due.discard("map")
-        if moved_m > self.config.jump_signal_m or moved_rad > self.config.jump_signal_rad:
-            # The relocalization signal (mode 1, then the mode): consumers drop what they planned.
-            self.counters["jumps_signalled"] += 1
-            status = slam_status_t()
-            status.utime = self.ctx.clock.now_utime()
-            status.slam_mode = MBOT_ACTION_ONLY
-            status.map_path = self.map_path or ""
-            self.ctx.bus.publish(channels.SLAM_STATUS, status)
-            self._publish_status(0.0)
+        # The relocalization signal (mode 1, then the mode): consumers drop what they planned on the old
+        # pose and map.
+        self.counters["jumps_signalled"] += 1
+        status = slam_status_t()
+        status.utime = self.ctx.clock.now_utime()
+        status.slam_mode = MBOT_ACTION_ONLY
+        status.map_path = self.map_path or ""
+        self.ctx.bus.publish(channels.SLAM_STATUS, status)
+        self._publish_status(0.0)
 
     def _deskew(self, scan: CleanScan, ahead_s: float) -> tuple[np.ndarray, Any] | None:
         """Odometry at the scan's time (on the odometry's clock; carried on ``ahead_s`` past the newest
@@ -501,6 +511,11 @@ class SlamNode:
                 "step_time": timing_summary(np.asarray(self.backend_s)),
                 "update_with_backend_time": timing_summary(np.asarray(self.with_backend_s)),
                 "corrections_applied": int(j.shape[0]),
+                "corrections_kept_in_graph": (
+                    self.backend.stats.optimizations - self.backend.stats.corrections
+                )
+                if self.backend is not None
+                else 0,
                 "jumps_signalled": int(self.counters["jumps_signalled"]),
                 "max_jump_m": float(j[:, 0].max()) if j.size else 0.0,
                 "max_jump_rad": float(j[:, 1].max()) if j.size else 0.0,

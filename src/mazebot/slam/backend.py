@@ -629,6 +629,12 @@ class LoopClosure:
         self.stats.optimize_seconds.append(time.perf_counter() - t0)
         return Correction(frm, to, time.perf_counter() - t0)
 
+    def decline(self, corr: Correction) -> None:
+        """Leave the filter as it is after ``corr`` (with ``correct_filter``): the graph keeps its
+        solution, and the next node is tied to the latest one by the filter's own step, as without
+        ``correct_filter``."""
+        self._last_frame = np.asarray(corr.frm, dtype=np.float64).copy()
+
     # ------------------------------------------------------------------ results
 
     def node_poses(self) -> FloatArray:
@@ -739,6 +745,8 @@ def feed(
     *,
     weak: bool = False,
     max_matches: int | None = None,
+    min_shift_m: float = 0.0,
+    min_shift_rad: float = 0.0,
 ) -> Correction | None:
     """One filter update through the back end, as the offline run and the SLAM node both do it: ``pose``
     and ``scan`` become a node unless the filter is lost (a lost filter holds its pose on odometry and
@@ -746,16 +754,25 @@ def feed(
     with ``LoopClosureConfig.correct_filter`` a correction is handed to the filter (:func:`adopt`, on the
     map re-rendered from the nodes' scans; that time is added to the closure's ``optimize_time``).
 
-    ``weak``: the filter relocalised since its last update (:meth:`LoopClosure.add`). Returns the
-    correction handed to the filter, None when there was none (or it was not handed back).
+    ``weak``: the filter relocalised since its last update (:meth:`LoopClosure.add`). A correction that
+    would move the filter's pose by at most ``min_shift_m`` and ``min_shift_rad`` is not handed back
+    (:meth:`LoopClosure.decline`; 0, 0: every one is). Returns the correction handed to the filter, None
+    when there was none (or it was not handed back).
     """
     if not slam.lost:
         back.add(pose, scan, weak=weak)
     corr = back.step(max_matches=max_matches)
     if corr is None or not back.cfg.correct_filter:
         return None
+    to = corr.apply(slam.pose)
+    if (min_shift_m > 0 or min_shift_rad > 0) and (
+        math.hypot(to[0] - slam.pose[0], to[1] - slam.pose[1]) <= min_shift_m
+        and abs(math.remainder(to[2] - slam.pose[2], 2 * math.pi)) <= min_shift_rad
+    ):
+        back.decline(corr)
+        return None
     t1 = time.perf_counter()
-    adopt(slam, back.render_nodes(slam.grid.spec if slam.grid is not None else None), corr.apply(slam.pose))
+    adopt(slam, back.render_nodes(slam.grid.spec if slam.grid is not None else None), to)
     back.stats.corrections += 1
     back.stats.optimize_seconds[-1] += time.perf_counter() - t1  # a closure's time includes the re-render
     return corr
