@@ -48,8 +48,10 @@ def _lidar(s, period_us: int) -> lidar_t:
     return m
 
 
-def _run(cfg: SlamNodeConfig, *, controller: bool = False) -> Run:
-    seq = sw.sequence(duration_s=50.0, scan_hz=SCAN_HZ, n_rays=180)
+def _run(cfg: SlamNodeConfig, *, controller: bool = False, seq=None) -> Run:
+    if seq is None:
+        seq = sw.sequence(duration_s=50.0, scan_hz=SCAN_HZ, n_rays=180)
+    period_us = int(np.median(np.diff([s.utime for s in seq.scans])))
     ls = Lockstep()
     node = SlamNode(ls.ctx, cfg)
     ctl = ControllerNode(ls.ctx) if controller else None
@@ -67,7 +69,7 @@ def _run(cfg: SlamNodeConfig, *, controller: bool = False) -> Run:
             ls.bus.publish(ch.MBOT_ODOMETRY, m)
             state["odom"] += 1
         while state["scan"] < len(seq.scans) and seq.scans[state["scan"]].utime * 1e-6 <= now + 1e-9:
-            ls.bus.publish(ch.LIDAR, _lidar(seq.scans[state["scan"]], round(1e6 / SCAN_HZ)))
+            ls.bus.publish(ch.LIDAR, _lidar(seq.scans[state["scan"]], period_us))
             state["scan"] += 1
         if ctl is not None and not ctl.follower.active and now - state["path_s"] > 1.0:
             # A path to follow (a straight line far ahead: never finished), given again after each drop.
@@ -198,3 +200,24 @@ def test_no_back_end_outside_full_slam() -> None:
     run = _run(SlamNodeConfig(mode=SlamMode.MAP, particles=100, loop_closure=LC))
     assert run.node.backend is None and not run.node.backend_s
     assert run.node.summary()["loop_closure"]["corrections_applied"] == 0
+
+
+def test_no_correction_handed_back_once_the_filter_was_lost() -> None:
+    """A kidnap: the lost episode takes back scans the filter had mapped, which the back end keeps as
+    nodes; a re-render from them would bring them back. The graph goes on, the filter is left alone."""
+    t_kidnap = 40.0
+    room = sw.kidnapped_room(t_kidnap=t_kidnap, jump_s=-5.0, duration_s=50.0)
+    cfg = SlamNodeConfig(particles=100, loop_closure=LC, loop_closure_min_shift_m=0.0,
+                         loop_closure_min_shift_rad=0.0)
+    run = _run(cfg, seq=room)
+    lc = run.node.summary()["loop_closure"]
+    assert run.node.stats["lost_episodes"] >= 1 and not lc["hand_back"]
+    seen: set[int] = set()
+    handed_back = []
+    for c, m in run.events:
+        if c == ch.SLAM_POSE:
+            if m.utime in seen:
+                handed_back.append(m.utime)
+            seen.add(m.utime)
+    assert handed_back and lc["optimizations"] > len(handed_back)  # before the kidnap; solved after it too
+    assert max(handed_back) < t_kidnap * 1e6

@@ -186,6 +186,8 @@ class SlamNode:
         self.backend: LoopClosure | None = None
         self._backend_slam: Slam | None = None
         self._relocs = 0  # the filter's relocalizations at its previous update (a weak edge after one)
+        self._fresh_map = False  # the filter's map was empty before the back end's first node
+        self._lost_at_start = 0  # the filter's lost episodes when the back end started
         self.backend_s: list[float] = []  # per update with the back end on: its time (s) ...
         self.with_backend_s: list[float] = []  # ... and the filter's update and its time together
         self.jumps: list[tuple[float, float]] = []  # per correction handed to the filter: (m, rad) moved
@@ -288,6 +290,9 @@ class SlamNode:
             if prepared is None:
                 continue
             ref, local = prepared
+            if self.config.loop_closure is not None and self._backend_slam is not self.slam:
+                # A filter the back end has not seen: does its map start empty (see _loop_closure)?
+                self._fresh_map = self.slam.grid is None or not bool(self.slam.grid.cells.any())
             t_update, cpu0 = time.perf_counter_ns(), time.thread_time_ns()
             res = self.slam.update(ref, local)
             t_done, cpu1 = time.perf_counter_ns(), time.thread_time_ns()
@@ -346,9 +351,11 @@ class SlamNode:
             self.backend = LoopClosure(lc, c.mapping, c.sensor, keep_scans=False)  # live: bounded memory
             self._backend_slam = self.slam
             self._relocs = self.slam.relocalizations
+            self._lost_at_start = self.slam.counters.lost_episodes
         assert self.backend is not None
         t0 = time.perf_counter()
         before = self.slam.pose.copy()
+        hand_back = self.hand_back
         corr = feed(
             self.backend,
             self.slam,
@@ -356,8 +363,8 @@ class SlamNode:
             local,
             weak=self.slam.relocalizations != self._relocs,
             max_matches=self.max_matches,
-            min_shift_m=self.config.loop_closure_min_shift_m,
-            min_shift_rad=self.config.loop_closure_min_shift_rad,
+            min_shift_m=self.config.loop_closure_min_shift_m if hand_back else math.inf,
+            min_shift_rad=self.config.loop_closure_min_shift_rad if hand_back else math.inf,
         )
         self._relocs = self.slam.relocalizations
         self.backend_s.append(time.perf_counter() - t0)
@@ -491,6 +498,21 @@ class SlamNode:
         return out
 
     @property
+    def hand_back(self) -> bool:
+        """Whether the back end's corrections may go to the filter: the map they re-render must be the
+        filter's own. So the filter's map was empty when the back end started (not a loaded or resumed
+        map, which the nodes do not hold), and the filter has not been lost since (a lost episode takes
+        back scans it had mapped, and a refuted verdict all it mapped since, while the back end keeps
+        them as nodes: kidnapped at 30 s, ``explore --maze 1 --size 4x4 --seed 1 --kidnap-at 30`` handed
+        back a 0.99 m correction onto them and ended 0.99 m from home, SLAM ATE 0.34 m against 0.003 m).
+        Otherwise the graph goes on, and its solutions stay in it."""
+        return (
+            self._fresh_map
+            and self._backend_slam is self.slam
+            and self.slam.counters.lost_episodes == self._lost_at_start
+        )
+
+    @property
     def max_matches(self) -> int:
         """The back end's bound per update (``loop_closure_max_matches`` or the back end's default)."""
         from ..slam.backend import LIVE_MAX_MATCHES
@@ -507,6 +529,7 @@ class SlamNode:
         out.update(
             {
                 "max_matches_per_update": self.max_matches,
+                "hand_back": self.hand_back,
                 "backlog": self.backend.backlog if self.backend is not None else 0,
                 "step_time": timing_summary(np.asarray(self.backend_s)),
                 "update_with_backend_time": timing_summary(np.asarray(self.with_backend_s)),
