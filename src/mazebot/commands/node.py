@@ -146,8 +146,9 @@ def register(sub: Any) -> None:
     sl.add_argument(
         "--loop-closure",
         action="store_true",
-        help="full SLAM: the loop-closing back end, its corrections published at once (a large one "
-        "announced as a relocalization: SLAM_STATUS 1 then 3); default off",
+        help="full SLAM: the loop-closing back end, live; a solution moving the pose over 5 cm or 0.05 rad "
+        "goes to the filter, is published at once and announced as a relocalization (SLAM_STATUS 1 then "
+        "3); default off",
     )
     sl.add_argument("--seed", type=nonneg_int, default=0, help="filter seed (default 0)")
     sl.add_argument(
