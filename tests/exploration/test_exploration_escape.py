@@ -14,7 +14,7 @@ from mazebot.exploration import (
     find_exit,
     maze_box,
 )
-from mazebot.exploration.escape import MAP_SLACK_M, depth_m, explore_depth_m, pose_outside
+from mazebot.exploration.escape import MAP_SLACK_M, CellBox, depth_m, explore_depth_m, pose_outside
 from mazebot.geometry import Pose2D
 from mazebot.grid import GridSpec, OccupancyGrid
 from mazebot.planning import Planner, PlannerConfig
@@ -108,6 +108,23 @@ def test_a_box_cut_short_by_an_unmapped_stretch_of_outer_wall_is_rejected() -> N
     grid = OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells)
     assert maze_box(grid, (24, 22), merge_cells=2, frame_cells=0) is not None  # without the frame test
     assert maze_box(grid, (24, 22), merge_cells=2, frame_cells=7) is None
+
+
+def test_a_stub_of_wall_past_the_corner_does_not_hide_the_maze() -> None:
+    # A maze's outer wall (15..45), its bottom wall mapped from outside with a 3-cell stub past the right
+    # wall (46..48), as a wall seen at a grazing angle is: the box's right side stays at the wall.
+    cells = np.full((60, 60), UNK, dtype=np.int8)
+    cells[16:45, 16:45] = FREE
+    cells[15, 15:46] = cells[45, 15:46] = OCC
+    cells[15:46, 15] = cells[15:46, 45] = OCC
+    cells[15, 46:49] = OCC
+    grid = OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells)
+    assert maze_box(grid, (24, 22), merge_cells=2, frame_cells=7) == CellBox(15, 15, 45, 45)
+    # A wall that goes on past the trimming limit is a wall: the box takes it (and then the sides fail).
+    cells[15, 46:60] = OCC
+    long = maze_box(OccupancyGrid(GridSpec(0.0, 0.0, MPC, 60, 60), cells), (24, 22), merge_cells=2,
+                    frame_cells=7)
+    assert long is None or long.ix1 > 45
 
 
 def test_escape_after_exploring_drives_out_and_completes_escaped() -> None:

@@ -153,17 +153,15 @@ def maze_box(
     for k, sl in enumerate(ndimage.find_objects(labels, max_label=count), start=1):
         if sl is None:
             continue
-        box = CellBox(int(sl[1].start), int(sl[0].start), int(sl[1].stop) - 1, int(sl[0].stop) - 1)
+        iy, ix = np.nonzero(labels[sl] == k)
+        ix, iy = ix + int(sl[1].start), iy + int(sl[0].start)
+        box = _trimmed_box(ix, iy, band, min_side_coverage, frame_cells)
         if not box.contains(hx, hy):
             continue
-        iy, ix = np.nonzero(labels[sl] == k)
+        inside = (ix >= box.ix0) & (ix <= box.ix1) & (iy >= box.iy0) & (iy <= box.iy1)
+        ix, iy = ix[inside] - box.ix0, iy[inside] - box.iy0
         w, h = box.ix1 - box.ix0 + 1, box.iy1 - box.iy0 + 1
-        sides = (
-            np.unique(ix[iy >= h - band]).size / w,
-            np.unique(ix[iy < band]).size / w,
-            np.unique(iy[ix < band]).size / h,
-            np.unique(iy[ix >= w - band]).size / h,
-        )
+        sides = _side_coverage(ix, iy, w, h, band)
         ring = (w * (sides[0] + sides[1]) + h * (sides[2] + sides[3])) / (2 * (w + h))
         if (
             ring >= min_ring_coverage - 1e-9
@@ -176,6 +174,65 @@ def maze_box(
         if not _frame_has_other_walls(labels, sizes, k, box, frame_cells):
             return box
     return None
+
+
+def _side_coverage(ix: NDArray[np.int64], iy: NDArray[np.int64], w: int, h: int,
+                   band: int) -> tuple[float, float, float, float]:
+    """Fractions of the top, bottom, left and right sides of a ``w`` x ``h`` box (cells relative to its
+    corner) that the cells cover within ``band`` cells of that side."""
+    return (
+        np.unique(ix[iy >= h - band]).size / w,
+        np.unique(ix[iy < band]).size / w,
+        np.unique(iy[ix < band]).size / h,
+        np.unique(iy[ix >= w - band]).size / h,
+    )
+
+
+def _trimmed_box(ix: NDArray[np.int64], iy: NDArray[np.int64], band: int, min_side: float,
+                 max_trim: int) -> CellBox:
+    """The bounding box of a wall component's cells, each side moved inwards (at most ``max_trim``
+    cells) to the wall that covers ``min_side`` of that side.
+
+    A wall mapped from outside the maze at a grazing angle grows a stub of a few cells past the maze's
+    corner (seen on an open-space maze: 3 cells past the right wall, along the bottom one). The bounding
+    box then takes the stub's end for the right side, which the stub alone covers (2 %): the maze was
+    not found, so the robot standing outside was not judged out. A side whose outermost band of
+    ``band`` lines does not cover ``min_side`` of it goes inwards to the first band that does, and there
+    to its outermost line holding half of what the band covers; a wall that goes on for more than
+    ``max_trim`` cells is a wall, not a stub, and stays.
+    """
+    box = CellBox(int(ix.min()), int(iy.min()), int(ix.max()), int(iy.max()))
+    for _ in range(2):  # the sides depend on each other's extent: a second pass settles them
+        x0 = _trim_side(ix, iy, box.iy0, box.iy1, box.ix0, 1, band, min_side, max_trim)
+        x1 = _trim_side(ix, iy, box.iy0, box.iy1, box.ix1, -1, band, min_side, max_trim)
+        y0 = _trim_side(iy, ix, box.ix0, box.ix1, box.iy0, 1, band, min_side, max_trim)
+        y1 = _trim_side(iy, ix, box.ix0, box.ix1, box.iy1, -1, band, min_side, max_trim)
+        if x1 - x0 < 2 * band or y1 - y0 < 2 * band:
+            return box
+        box = CellBox(x0, y0, x1, y1)
+    return box
+
+
+def _trim_side(a: NDArray[np.int64], b: NDArray[np.int64], b0: int, b1: int, outer: int, step: int,
+               band: int, min_side: float, max_trim: int) -> int:
+    """One side of :func:`_trimmed_box`: cells at line ``a`` and position ``b`` along the side (``b0..b1``);
+    the side starts at line ``outer`` and moves by ``step`` (+1 or -1) inwards."""
+    along = (b >= b0) & (b <= b1)
+    a, b = a[along], b[along]
+    n = b1 - b0 + 1
+    for t in range(max_trim + 1):
+        lines = [outer + step * (t + d) for d in range(band)]
+        sel = np.isin(a, lines)
+        cover = np.unique(b[sel]).size / n
+        if cover >= min_side - 1e-9:
+            if t == 0:
+                return outer  # nothing to trim: the side stays where the cells end (never too small)
+            # Trimmed: the outermost line of the band holding half of what the band covers, the wall's
+            # outer face where it is mapped, not the stub's last cells beside it.
+            for line in lines:
+                if np.unique(b[a == line]).size / n >= cover / 2:
+                    return line
+    return outer
 
 
 def _frame_has_other_walls(
