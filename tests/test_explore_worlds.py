@@ -45,3 +45,17 @@ def test_a_cropped_floor_plan_is_explored_to_coverage(tmp_path: Path, shared_dat
     assert code == 0, s["reason"]
     assert s["coverage"] >= 0.95 and s["map_accuracy"] >= 0.95
     assert s["true_home_error_m"] <= 0.05 and s["collisions"] == 0
+
+
+@pytest.mark.parametrize(("family", "seed", "size"), [
+    ("hall", 1, (3, 3)),  # a maze in a hall: the hall's wall 1-2 m past the exit
+    ("open", 2, (5, 5)),  # open space: the bottom wall, mapped from outside, grew a stub past the corner
+])
+def test_escape_from_a_family_world(tmp_path: Path, family: str, seed: int, size: tuple[int, int]) -> None:
+    from mazebot.sim.families import family_world
+
+    world = family_world(family, seed, size, exit=True)
+    s, code = run_explore(ExploreConfig(world=world, out_dir=tmp_path, escape=True, max_sim_s=400.0,
+                                        seed=seed, progress=False))
+    assert code == 0 and s["escaped"] and s["reason"].startswith("escaped:"), s["reason"]
+    assert s["escape_depth_m"] >= ESCAPE_MARGIN_M and s["collisions"] == 0

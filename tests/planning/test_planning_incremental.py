@@ -144,3 +144,19 @@ def test_dirty_boxes_cover_every_cell_near_a_dirty_cell(
         near[max(0, y - pad):y + pad + 1, max(0, x - pad):x + pad + 1] = True
     assert not (near & ~covered).any()
     assert covered.any() == dirty.any()
+
+
+def test_a_grown_map_keeps_the_safe_cells_of_its_old_window() -> None:
+    # A large old map, grown on one side with nothing changed inside: the unpadded safe mask (read by the
+    # start snap and the explorer) must hold the old window's safe cells, not only the recomputed border.
+    # (It came out all unsafe there, so after the SLAM map grew the explorer found no start cell and no
+    # path anywhere: a hall maze's exit was dropped as unreachable.)
+    cells = np.full((120, 100), -100, dtype=np.int8)
+    cells[:, 0] = cells[:, -1] = cells[0, :] = 100
+    old = Planner(OccupancyGrid(GridSpec(0.0, 0.0, 0.05, 100, 120), cells))
+    big = np.full((220, 100), -100, dtype=np.int8)
+    big[:120] = cells
+    grid = OccupancyGrid(GridSpec(0.0, 0.0, 0.05, 100, 220), big)
+    new = old.updated(grid)
+    assert new.safe[60, 50]  # the middle of the old window
+    assert_same_planner(new, Planner(grid))

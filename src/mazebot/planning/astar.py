@@ -228,6 +228,10 @@ class Planner:
             new._alloc(grid.spec.shape)
             new._passable_pad2[oy + 1:oy + h + 1, ox + 1:ox + w + 1] = self._passable_pad2[1:-1, 1:-1]
             new._penalty_pad2[oy + 1:oy + h + 1, ox + 1:ox + w + 1] = self._penalty_pad2[1:-1, 1:-1]
+            # The unpadded mask (``safe``) is a copy of the padded one's interior, taken by _alloc before
+            # the old window was copied in: take it again, or the old window stays unsafe but where
+            # _fill recomputes (after the SLAM map grew, the explorer found no start cell, no path).
+            new._link_views()
             new._bufs = _SearchBuffers(new._passable_pad.size)
         boxes = dirty_boxes(changed, cap)
         update_capped_squared_distances(new._d2, obstacles, boxes, cap)
