@@ -59,7 +59,9 @@ __all__ = [
     "LoopClosure",
     "LoopClosureStats",
     "adopt",
+    "cluster_confidence",
     "feed",
+    "largest_consistent_set",
 ]
 
 
@@ -108,6 +110,23 @@ class ClosureChecks:
     # but CSAIL 1 0.105 -> 0.202 m (the graph's map as consistent as the filter's, 0.0232 m both, so the
     # guard keeps it; CSAIL's corrected poses draw a less consistent map, 0.0252 m, than either).
     judge_in_filter_frame: bool = False
+    # Pairwise consistency (:meth:`LoopClosure._confirm_pairwise`, after Olson 2009's single-cluster
+    # partitioning and Mangelson et al. 2018's maximum consistent set) instead of the rule that every
+    # candidate of the window agree with every other: two candidates (or a candidate and a closure
+    # accepted among the window's nodes) are consistent when the relative pose they imply between their
+    # nodes agrees with the filter's steps between them (:meth:`LoopClosure._consistency`); the largest
+    # consistent set (clique) is accepted when it passes the chain rules (or holds an accepted closure) and
+    # Olson's confidence lambda1 / lambda2 of the consistency matrix (for two unconnected cliques, their
+    # size ratio) is at least ``dominance``; the others are then rejected.
+    pairwise_consistency: bool = False
+    dominance: float = 2.0
+    # The agreement allowed (chain_agree_m, chain_agree_rad) grows by ``consistency_node_per_m`` per metre
+    # of travel between the two nodes (the filter's steps drift) and ``consistency_per_m`` per metre
+    # between their submaps' anchors (the graph's uncertainty between two old places), up to
+    # ``consistency_max_agree_m``; the heading's allowance grows in proportion.
+    consistency_per_m: float = 0.0
+    consistency_node_per_m: float = 0.01
+    consistency_max_agree_m: float = 0.3
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.well_posed_sigma_m) and self.well_posed_sigma_m >= 0):
@@ -117,6 +136,12 @@ class ClosureChecks:
                 f"well_posed_information_points must be finite and > 0, got "
                 f"{self.well_posed_information_points}"
             )
+        if not (math.isfinite(self.dominance) and self.dominance >= 1):
+            raise ValueError(f"dominance must be finite and >= 1, got {self.dominance}")
+        for name in ("consistency_per_m", "consistency_node_per_m", "consistency_max_agree_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,7 +174,9 @@ class LoopClosureStats:
     found: int = 0  # matches above the score threshold
     accepted: int = 0  # ... unambiguous and confirmed by others: loop edges added
     rejected_ambiguous: int = 0  # above the threshold, but another pose of the window fit almost as well
-    rejected_inconsistent: int = 0  # unambiguous, but no other match of the last nodes agreed with it
+    # unambiguous, but no other match of the last nodes agreed with it (or, with pairwise consistency,
+    # outside the set accepted among them)
+    rejected_inconsistent: int = 0
     rejected_polish: int = 0  # the Gauss-Newton polish left too few endpoints on the submap's walls
     outliers: int = 0  # loop edges the final solution leaves beyond the robust kernel's scale
     optimizations: int = 0
@@ -216,6 +243,46 @@ def slide_sigma(
         information_points=information_points,
     )
     return float(np.sqrt(np.linalg.eigvalsh(c[:2, :2]).max()))
+
+
+def largest_consistent_set(adj: NDArray[np.bool_], among: NDArray[np.bool_] | None = None) -> list[int]:
+    """A largest set of mutually consistent vertices (a clique) of the consistency matrix ``adj``
+    (symmetric), among the vertices ``among`` (all by default); sorted indices.
+
+    Greedy, from every vertex in turn: the clique grows by the vertex consistent with the most of those
+    still consistent with all its members (the heuristic of Mangelson et al. 2018's PCM; exact on the
+    small, nearly clustered sets a window's matches make), the largest kept (the first of equals)."""
+    n = adj.shape[0]
+    idx = np.arange(n) if among is None else np.flatnonzero(among)
+    if idx.size == 0:
+        return []
+    sub = np.asarray(adj, dtype=np.bool_)[np.ix_(idx, idx)].copy()
+    np.fill_diagonal(sub, False)
+    best: list[int] = []
+    for v in range(idx.size):
+        clique = [v]
+        mask = sub[v].copy()
+        while mask.any():
+            cand = np.flatnonzero(mask)
+            deg = sub[np.ix_(cand, cand)].sum(axis=1)
+            u = int(cand[int(np.argmax(deg))])
+            clique.append(u)
+            mask &= sub[u]
+        if len(clique) > len(best):
+            best = clique
+    return sorted(int(idx[q]) for q in best)
+
+
+def cluster_confidence(adj: NDArray[np.bool_]) -> float:
+    """Olson's (2009) confidence in the dominant cluster of the consistency matrix ``adj`` (ones on the
+    diagonal): the ratio of its two largest eigenvalues, inf when the second is not positive. Two
+    unconnected cliques of sizes a >= b give a / b; one clique with scattered outliers, its size over 1."""
+    a = np.asarray(adj, dtype=np.float64).copy()
+    if a.shape[0] < 2:
+        return math.inf
+    np.fill_diagonal(a, 1.0)
+    ev = np.linalg.eigvalsh(0.5 * (a + a.T))
+    return math.inf if ev[-2] <= 1e-9 else float(ev[-1] / ev[-2])
 
 
 class LoopClosure:
@@ -548,6 +615,9 @@ class LoopClosure:
         self._recent = [c for c in self._recent if c.node >= horizon]
         if not self._candidates:
             return
+        if self.checks.pairwise_consistency:
+            self._confirm_pairwise()
+            return
         est = self._judging_frame()
         cand = np.array([self._implied(c, est) for c in self._candidates])
         ref = np.array([self._implied(c, est) for c in self._recent]).reshape(-1, 3)
@@ -590,6 +660,79 @@ class LoopClosure:
             self.stats.accepted += 1
             self._pending += 1
         self._candidates = keep
+
+    def _consistency(self, group: list[Closure]) -> NDArray[np.bool_]:
+        """The consistency matrix of ``group`` (:meth:`_confirm_pairwise`): two closures are consistent
+        when the relative pose they imply between their nodes (each node placed by its closure on its
+        anchor) agrees with the nodes' relative pose in the judging frame (the filter's steps between
+        them) within ``chain_agree_m`` / ``chain_agree_rad``, grown by
+        ``ClosureChecks.consistency_node_per_m`` per metre of travel between the nodes and
+        ``consistency_per_m`` per metre between the anchors (up to ``consistency_max_agree_m``; the
+        heading's allowance grows in proportion).
+
+        The cycle of Mangelson et al. 2018's pairwise consistency. Unlike comparing how far each closure
+        would move its node in that node's own frame, it does not see a correction that turns with the
+        robot, nor one that a heading error makes grow along the path, as a disagreement."""
+        cfg, ch = self.cfg, self.checks
+        est = self._judging_frame()
+        n = len(group)
+        node = np.array([c.node for c in group])
+        anchor = np.array([c.anchor for c in group])
+        placed = np.asarray(compose(est[anchor], np.array([c.pose for c in group]).reshape(-1, 3)))
+        i, j = np.divmod(np.arange(n * n), n)
+        implied = np.asarray(relative(placed[i], placed[j]))
+        steps = np.asarray(relative(est[node[i]], est[node[j]]))
+        r = np.asarray(relative(steps, implied)).reshape(n, n, 3)
+        dxy = np.hypot(r[..., 0], r[..., 1])
+        dth = np.abs(np.remainder(r[..., 2] + math.pi, 2 * math.pi) - math.pi)
+        travel = np.asarray(self._travel)
+        tn, ta = travel[node], travel[anchor]
+        tol = (
+            cfg.chain_agree_m
+            + ch.consistency_node_per_m * np.abs(tn[:, None] - tn[None, :])
+            + ch.consistency_per_m * np.abs(ta[:, None] - ta[None, :])
+        )
+        tol = np.minimum(tol, max(cfg.chain_agree_m, ch.consistency_max_agree_m))
+        return np.asarray((dxy <= tol) & (dth <= cfg.chain_agree_rad * tol / cfg.chain_agree_m))
+
+    def _confirm_pairwise(self) -> None:
+        """:meth:`_confirm` by pairwise consistency (``ClosureChecks.pairwise_consistency``): among the
+        window's candidates and the closures accepted among its nodes, the largest mutually consistent set
+        (:func:`largest_consistent_set`) is accepted when Olson's confidence (:func:`cluster_confidence`)
+        is at least ``ClosureChecks.dominance`` and its candidates make a chain (``min_chain`` nodes,
+        ``min_chain_submaps`` submaps or all well-posed) or it holds an accepted closure; the other
+        candidates are then rejected. Otherwise all wait (until they leave the window: rejected).
+
+        Why groups (see :meth:`_confirm`): a false match moves its node somewhere else each time, or a
+        corridor's slid scans alike but against one submap only. Unlike the rule that every candidate agree
+        with every other, one stray match (or one submap that sits wrongly in the graph) does not hold back
+        a large group that agrees, as long as that group clearly dominates.
+        """
+        cfg, ch = self.cfg, self.checks
+        cands, recent = self._candidates, self._recent
+        group = cands + recent
+        adj = self._consistency(group)
+        best = largest_consistent_set(adj)
+        mine = [q for q in best if q < len(cands)]
+        if not mine or cluster_confidence(adj) < ch.dominance * (1 - 1e-9):  # 4 / 2 is 1.99999...
+            return
+        members = [cands[q] for q in mine]
+        backed = len(mine) < len(best)  # it holds a closure accepted among these nodes
+        wp = ch.well_posed_sigma_m
+        chain = len({c.node for c in members}) >= cfg.min_chain and (
+            len({c.submap for c in members}) >= cfg.min_chain_submaps
+            or (wp > 0 and all(c.sigma_m <= wp for c in members))
+        )
+        if not (chain or backed):
+            return
+        for c in members:
+            self.graph.add_edge(c.anchor, c.node, c.pose, c.info, robust=True)
+            self.closures.append(c)
+            self._recent.append(c)
+            self.stats.accepted += 1
+            self._pending += 1
+        self.stats.rejected_inconsistent += len(cands) - len(members)
+        self._candidates = []
 
     def _judging_frame(self) -> FloatArray:
         """The node poses in which candidates are compared (:meth:`_confirm`): the graph's estimate, or
