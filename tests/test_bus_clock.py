@@ -93,3 +93,33 @@ def test_lockstep_delivers_before_time_moves_and_records(tmp_path: Path) -> None
     assert seen == [(t, t) for t in (0.0, 0.25, 0.5, 0.75, 1.0)]
     evs = list(LogReader(tmp_path / "r.log"))
     assert [e.time_s for e in evs] == [0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+def test_a_recording_may_leave_messages_out_but_ends_with_each_channels_latest(tmp_path: Path) -> None:
+    run = Lockstep()
+
+    def tick(t: float) -> None:
+        m = pose2D_t()
+        m.utime = run.clock.now_utime()
+        run.bus.publish("A", m)
+        run.bus.publish("B", m)
+
+    run.scheduler.every(0.25, tick)
+    # B only on whole seconds: 0, 1 logged as sent; the last, 1.25, left out and written at the end.
+    run.record(tmp_path / "r.log", keep=lambda ch, data, utime: ch != "B" or utime % 1_000_000 == 0)
+    run.run_until(1.25)
+    run.close()
+    evs = list(LogReader(tmp_path / "r.log"))
+    assert [e.time_s for e in evs if e.channel == "B"] == [0.0, 1.0, 1.25]
+    assert [e.time_s for e in evs if e.channel == "A"] == [0.0, 0.25, 0.5, 0.75, 1.0, 1.25]
+
+
+def test_big_maps_are_logged_less_often() -> None:
+    from mazebot.mission import MapLogThinning
+
+    th = MapLogThinning(cells_per_s=100_000)
+    small, big = bytes(50_000), bytes(500_000)
+    assert [th.keep("SLAM_MAP", small, t * 1_000_000) for t in range(4)] == [True] * 4  # 1 Hz as sent
+    th = MapLogThinning(cells_per_s=100_000)
+    assert [th.keep("SLAM_MAP", big, t * 1_000_000) for t in range(11)] == [t % 5 == 0 for t in range(11)]
+    assert th.keep("LIDAR", big, 11_000_000)  # other channels always

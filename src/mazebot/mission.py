@@ -182,6 +182,29 @@ class ExploreConfig:
             raise ConfigError(why)
 
 
+class MapLogThinning:
+    """Which SLAM_MAP messages go into run.log: one at most every ``max(1 s, cells / cells_per_s)``.
+
+    The SLAM publishes its map at 1 Hz (the MBot's rate); a maze's map (~50k cells) is logged as sent, but
+    a building floor's (420k-1M cells) filled 1.5-3.9 GB an hour. At 100k cells per second of sim time the
+    map takes at most ~360 MB an hour of log, a map every 4-10 s on a floor; the last one is always
+    written (:meth:`Lockstep.record`), and map.map holds the final map whole.
+    """
+
+    def __init__(self, cells_per_s: float = 100_000.0) -> None:
+        self.cells_per_s = cells_per_s
+        self._last_utime: int | None = None
+
+    def keep(self, channel: str, data: bytes, utime: int) -> bool:
+        if channel != ch.SLAM_MAP:
+            return True
+        period_us = 1e6 * max(1.0, len(data) / self.cells_per_s)  # one byte per cell, plus a header
+        if self._last_utime is not None and utime - self._last_utime < period_us - 1e3:
+            return False
+        self._last_utime = utime
+        return True
+
+
 class _Truth:
     """The evaluator: records truth and estimates from the bus (not robot software: it reads TRUE_POSE)."""
 
@@ -237,7 +260,7 @@ class Mission:
         ctx = self.loop.ctx
         self.ctx = ctx
         if isinstance(self.loop, Lockstep):
-            self.loop.record(self.out / "run.log")
+            self.loop.record(self.out / "run.log", keep=MapLogThinning().keep)
         self._install_message_loss()
         self.truth = _Truth(ctx)
         self.sim: SimNode | None = None

@@ -45,17 +45,31 @@ class Lockstep:
         self.realtime = realtime
         self.speed = speed  # sim seconds per wall second when realtime
         self._log: LogWriter | None = None
+        self._skipped: dict[str, tuple[bytes, int]] = {}
         self._wall0 = time.perf_counter()
         self._sim0 = start_s
 
-    def record(self, path: str | Path) -> LogWriter:
-        """Write every message published on the bus to ``path`` (flushed per event), stamped with sim time."""
+    def record(self, path: str | Path,
+               keep: Callable[[str, bytes, int], bool] | None = None) -> LogWriter:
+        """Write every message published on the bus to ``path`` (flushed per event), stamped with sim time.
+
+        ``keep(channel, data, utime)``, if given, may leave a message out; the last message left out on a
+        channel is written at :meth:`close` when none was written on it after it, so the log ends with
+        every channel's latest message.
+        """
         self._log = LogWriter(path)
         log = self._log
+        skipped: dict[str, tuple[bytes, int]] = {}
 
         def _rec(channel: str, data: bytes) -> None:
-            log.write(channel, data, self.clock.now_utime())
+            utime = self.clock.now_utime()
+            if keep is None or keep(channel, data, utime):
+                log.write(channel, data, utime)
+                skipped.pop(channel, None)
+            else:
+                skipped[channel] = (data, utime)
 
+        self._skipped = skipped
         self.bus.subscribe_raw(".*", _rec)
         return log
 
@@ -79,6 +93,9 @@ class Lockstep:
 
     def close(self) -> None:
         if self._log is not None:
+            for channel, (data, utime) in sorted(self._skipped.items(), key=lambda kv: kv[1][1]):
+                self._log.write(channel, data, utime)
+            self._skipped.clear()
             self._log.close()
 
 
