@@ -10,9 +10,9 @@ world frame; what SLAM gets wrong afterwards is measured, not aligned away (``sl
 SE(2)-aligned ``slam_ate_m``).
 
 Artifacts, written as they are made (see :mod:`mazebot.io.atomic`): ``run.log`` (every channel, flushed
-per event), ``summary.json``, ``map.map`` and ``map.png`` (replaced atomically every
-``snapshot_period_s`` of sim time, at least ``snapshot_wall_s`` of wall time apart, and at the end, in every
-outcome).
+per event; a big SLAM_MAP less often, :class:`MapLogThinning`), ``summary.json``, ``map.map`` and
+``map.png`` (replaced atomically every ``snapshot_period_s`` of sim time, at least ``snapshot_wall_s`` of
+wall time apart, and at the end, in every outcome).
 """
 
 from __future__ import annotations
