@@ -227,6 +227,22 @@ def test_returning_home_fails_when_no_path_home() -> None:
     assert e.summary().reason == "could not get home: no path to home (3 attempts)"
 
 
+def test_a_failed_home_plan_is_sent_again_on_a_new_map_or_after_the_replan_period() -> None:
+    e = Explorer(ExplorerConfig(max_home_attempts=3, replan_period_s=3.0))
+    known = room(unknown_right=False)
+    e.step(0.0, known, _at(8, 20))
+    a = e.step(1.2, known, _at(20, 20))
+    assert a.command is CommandKind.PLAN  # home
+    e.notify_plan_failed(1.3, "no path")
+    # The same map and pose: the planner would answer the same; no new request until one changes.
+    assert all(e.step(t, known, _at(20, 20)).command is not CommandKind.PLAN for t in (1.4, 2.0, 3.0))
+    assert e.step(3.4, known.copy(), _at(20, 20)).command is CommandKind.PLAN  # a new map: again
+    e.notify_plan_failed(3.5, "no path")
+    assert e.step(4.0, None, _at(20, 20)).command is not CommandKind.PLAN
+    assert e.step(6.5, None, _at(20, 20)).command is CommandKind.PLAN  # replan_period_s later: again
+    assert e.state is S.RETURNING_HOME
+
+
 def test_returning_home_fails_after_repeated_progress_timeouts() -> None:
     e = Explorer(ExplorerConfig(max_home_attempts=2, progress_timeout_s=4.0, replan_period_s=1.0))
     known = room(unknown_right=False)

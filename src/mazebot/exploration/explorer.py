@@ -46,7 +46,8 @@ reached and the robot never moved ``min_travel_m`` from home, which is the walle
 ``FAILED_EXPLORATION`` (seed: "no valid paths to remaining frontiers").
 
 **Returning home** fails after ``max_home_attempts`` plan failures (the planner node's empty path is the
-judge of "no path home") or progress timeouts; each failure re-sends the home goal from where the robot is.
+judge of "no path home") or progress timeouts; each failure re-sends the home goal from where the robot is,
+once a new map has come or ``replan_period_s`` has passed (the same map and pose give the same answer).
 
 **Escape** (``escape=True``): after exploring (or at the first exit seen with ``escape_early=True``) the
 robot plans to the exit goal of :func:`~.escape.find_exit` and drives there (state ESCAPING). On arrival
@@ -234,7 +235,7 @@ class Explorer:
             self.exit_goal = None
             self.schedule.force = True
         elif self.state is _State.RETURNING_HOME:
-            self._home.fail(f"{reason} to home", resend=True)
+            self._home.fail(f"{reason} to home", resend=True, now_s=now_s, grid=self.grid)
 
     def summary(self) -> ExplorerSummary:
         """What the run did so far (for the explore job's report; ``as_dict()`` for JSON)."""
@@ -494,8 +495,8 @@ class Explorer:
             return _Status.COMPLETE, _State.COMPLETED_EXPLORATION
         if self._home.failures >= cfg.max_home_attempts:
             return self._home_failed()
-        if self.goal is None or self._home.resend:  # first step here, or the last request failed
-            self._home.resend = False
+        if self.goal is None or self._home.resend_due(now_s, self.grid, cfg.replan_period_s):
+            self._home.resend = False  # first step here, or the last request failed on another map
             self._request(home, now_s)
         if not self.schedule.evaluation_due(now_s, self.grid):
             return _Status.IN_PROGRESS, _State.RETURNING_HOME

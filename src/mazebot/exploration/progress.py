@@ -132,21 +132,38 @@ class HomeAttempts:
     Attributes:
         failures: Failed attempts in a row (no path, no progress).
         why: Why the last one failed.
-        resend: The last request failed: send the home goal again from where the robot is.
+        resend: The last request failed: send the home goal again from where the robot is (once the map
+            is a new one or ``replan_period_s`` has passed: the same map and pose give the same answer).
+        failed_s: When the last attempt failed (seconds), None before any failure.
+        failed_on: The map the last failed attempt was planned on (compared by identity).
         within_since_s: Since when the robot is within the home tolerance, None when it is not.
     """
 
     failures: int = 0
     why: str = ""
     resend: bool = False
+    failed_s: float | None = None
+    failed_on: object = None
     within_since_s: float | None = None
 
-    def fail(self, why: str, *, resend: bool = False) -> None:
-        """One attempt failed because of ``why``."""
+    def fail(self, why: str, *, resend: bool = False, now_s: float | None = None,
+             grid: object = None) -> None:
+        """One attempt failed because of ``why`` (at ``now_s``, planned on ``grid``)."""
         self.failures += 1
         self.why = why
+        self.failed_s, self.failed_on = now_s, grid
         if resend:
             self.resend = True
+
+    def resend_due(self, now_s: float, grid: object, period_s: float) -> bool:
+        """Whether a failed request should be sent again now: a new map, or ``period_s`` since it failed.
+        (Three failures back to back from the same place on the same map took 0.6 s and ended a run whose
+        map would have changed a second later.)"""
+        if not self.resend:
+            return False
+        if self.failed_s is None or grid is not self.failed_on:
+            return True
+        return now_s - self.failed_s >= period_s - 1e-9
 
     def settled(self, now_s: float, within: bool, settle_s: float) -> bool:
         """Whether the robot has stayed within the home tolerance for ``settle_s`` as of ``now_s``."""
