@@ -117,7 +117,9 @@ class ClosureChecks:
     # nodes agrees with the filter's steps between them (:meth:`LoopClosure._consistency`); the largest
     # consistent set (clique) is accepted when it passes the chain rules (or holds an accepted closure) and
     # Olson's confidence lambda1 / lambda2 of the consistency matrix (for two unconnected cliques, their
-    # size ratio) is at least ``dominance``; the others are then rejected.
+    # size ratio) is at least ``dominance``; the others are then rejected. Off: on the unseen seeds
+    # (bench slam-carmen --loop-closure both, mean final ATE, old rule -> this) ACES 0.282 -> 0.257 m,
+    # CSAIL 0.089 both, Intel 0.073 -> 0.076, Freiburg 0.086 -> 0.085 (docs/results.md).
     pairwise_consistency: bool = False
     dominance: float = 2.0
     # The agreement allowed (chain_agree_m, chain_agree_rad) grows by ``consistency_node_per_m`` per metre
