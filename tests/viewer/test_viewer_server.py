@@ -258,8 +258,12 @@ def test_message_flood_closes_the_socket(log_server):
     srv, _ = log_server
     with connect(_ws_url(srv), open_timeout=5) as ws:
         _recv_json(ws)
-        for _ in range(80):
-            ws.send('{"cmd": "pause"}')
+        try:
+            for _ in range(80):
+                ws.send('{"cmd": "pause"}')
+        except ConnectionClosed as closed:  # the server's close can arrive before the client stops sending
+            assert closed.rcvd is not None and closed.rcvd.code == 1008
+            return
         _expect_close(ws, 1008)
 
 
