@@ -28,6 +28,7 @@ row-major order (``iy``, then ``ix``). Pure numpy/scipy; no LCM.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,7 +36,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ..grid import GridSpec, OccupancyGrid
-from ..planning.distance import BOUNDARY_SLACK
+from ..planning.distance import safe_from_squared
 
 # 8-connectivity for grouping frontier cells into regions.
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -126,8 +127,8 @@ def enterable(frontiers: list[Frontier], grid: OccupancyGrid, robot_radius_m: fl
     """The frontiers with a 4-adjacent unknown cell that has no occupied cell within ``robot_radius_m`` of
     its centre (see the module docstring), in their order.
 
-    The disc test is the planner's (:func:`~mazebot.planning.distance.safe_from_squared`: squared centre
-    distance in cells above ``r² (1 + slack) + slack``); cells outside the grid are not occupied.
+    The disc test is the planner's (:func:`~mazebot.planning.distance.safe_from_squared`); cells outside
+    the grid are not occupied.
     """
     if not frontiers:
         return []
@@ -142,19 +143,17 @@ def enterable(frontiers: list[Frontier], grid: OccupancyGrid, robot_radius_m: fl
     nx, ny, no = nx[inside], ny[inside], no[inside]
     unknown = grid.cells[ny, nx] == 0
     nx, ny, no = nx[unknown], ny[unknown], no[unknown]
-    r = robot_radius_m / grid.spec.meters_per_cell
-    r2 = r * r * (1.0 + BOUNDARY_SLACK) + BOUNDARY_SLACK
-    k = int(np.floor(np.sqrt(r2)))
+    # The offsets an occupied cell at which would make a cell unsafe: the planner's own rule.
+    k = math.ceil(robot_radius_m / grid.spec.meters_per_cell) + 1
+    dy, dx = np.mgrid[-k : k + 1, -k : k + 1]
+    disc = ~safe_from_squared(dx * dx + dy * dy, robot_radius_m, grid.spec.meters_per_cell)
     fits = np.ones(nx.size, dtype=bool)
-    for dx in range(-k, k + 1):
-        for dy in range(-k, k + 1):
-            if dx * dx + dy * dy > r2:
-                continue
-            x, y = nx + dx, ny + dy
-            ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-            occ = np.zeros(nx.size, dtype=bool)
-            occ[ok] = grid.cells[y[ok], x[ok]] > 0
-            fits &= ~occ
+    for ox, oy in zip(dx[disc], dy[disc], strict=True):
+        x, y = nx + ox, ny + oy
+        ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        occ = np.zeros(nx.size, dtype=bool)
+        occ[ok] = grid.cells[y[ok], x[ok]] > 0
+        fits &= ~occ
     keep = np.zeros(len(frontiers), dtype=bool)
     keep[no[fits]] = True
     return [f for f, k_ in zip(frontiers, keep) if k_]
