@@ -137,3 +137,61 @@ def kidnapped_room(t_kidnap: float, jump_s: float, duration_s: float = 24.0):
         return compose(loop_pose(t_kidnap), relative(loop_pose(t_kidnap + jump_s), loop_pose(t + jump_s)))
 
     return recorded_run(truth_at, duration_s, odom_truth_at=odom_truth_at, seed=4, name="kidnapped room")
+
+
+def closure_errors(back, t_s: np.ndarray, seq) -> np.ndarray:
+    """Per accepted closure of the back end ``back`` (its scans handed in at times ``t_s``): how far (m) its
+    measured pose of the node lies from the truth's (the relation between the node and the submap node it
+    is tied to, from the exact truth of ``seq`` at their scans' times)."""
+    from mazebot.geometry import interpolate_poses, relative
+
+    first: dict[int, int] = {}
+    for k, n in enumerate(back._traj_node):
+        first.setdefault(n, k)
+    truth = interpolate_poses(t_s, seq.truth_t, seq.truth)
+    out = []
+    for c in back.closures:
+        z = relative(truth[first[c.anchor]], truth[first[c.node]])
+        out.append(math.hypot(z[0] - c.pose[0], z[1] - c.pose[1]))
+    return np.asarray(out)
+
+
+def lidar_msg(scan, revolution_us: int = 0):
+    """``scan`` (a recorded run's scan) as a ``lidar_t``: ray times spread over one revolution of
+    ``revolution_us`` ending at the scan's stamp (0: every ray at the stamp)."""
+    from mazebot.msgs import lidar_t
+
+    m = lidar_t()
+    m.utime = scan.utime
+    n = len(scan.ranges)
+    m.num_ranges = n
+    m.ranges = scan.ranges.tolist()
+    m.thetas = scan.thetas.tolist()
+    m.times = [scan.utime - round(revolution_us * (1 - (k + 1) / n)) for k in range(n)]
+    m.intensities = [0.0] * n
+    return m
+
+
+def feed(ls, run, *, with_odometry: bool = True, revolution_us: int = 0, after=None) -> None:
+    """A 50 Hz timer on ``ls`` publishing ``run``'s odometry (MBOT_ODOMETRY) and, when due, its scans
+    (LIDAR, :func:`lidar_msg`); ``after(now)``, if given, runs at the end of each tick."""
+    from mazebot import channels as ch
+    from mazebot.msgs import pose2D_t
+
+    state = {"scan": 0, "odom": 0}
+
+    def tick(now: float) -> None:
+        while with_odometry and state["odom"] < len(run.odom_t) and run.odom_t[state["odom"]] <= now + 1e-9:
+            i = state["odom"]
+            m = pose2D_t()
+            m.utime = round(run.odom_t[i] * 1e6)
+            m.x, m.y, m.theta = (float(v) for v in run.odom[i])
+            ls.bus.publish(ch.MBOT_ODOMETRY, m)
+            state["odom"] += 1
+        while state["scan"] < len(run.scans) and run.scans[state["scan"]].utime * 1e-6 <= now + 1e-9:
+            ls.bus.publish(ch.LIDAR, lidar_msg(run.scans[state["scan"]], revolution_us))
+            state["scan"] += 1
+        if after is not None:
+            after(now)
+
+    ls.scheduler.every(0.02, tick, phase_s=0.0)

@@ -16,7 +16,7 @@ import pytest
 import slam_worlds as sw
 from mazebot import channels as ch
 from mazebot.metrics import ate
-from mazebot.msgs import lidar_t, occupancy_grid_t, path2D_t, pose2D_t, slam_status_t
+from mazebot.msgs import occupancy_grid_t, path2D_t, pose2D_t, slam_status_t
 from mazebot.nodes.controller_node import ControllerNode
 from mazebot.nodes.slam_node import SlamNode, SlamNodeConfig
 from mazebot.runner import Lockstep
@@ -36,18 +36,6 @@ class Run:
     controller: ControllerNode | None
 
 
-def _lidar(s, period_us: int) -> lidar_t:
-    m = lidar_t()
-    m.utime = s.utime
-    n = len(s.ranges)
-    m.num_ranges = n
-    m.ranges = s.ranges.tolist()
-    m.thetas = s.thetas.tolist()
-    m.times = [s.utime - round(period_us * (1 - (k + 1) / n)) for k in range(n)]  # one revolution
-    m.intensities = [0.0] * n
-    return m
-
-
 def _run(cfg: SlamNodeConfig, *, controller: bool = False, seq=None) -> Run:
     if seq is None:
         seq = sw.sequence(duration_s=50.0, scan_hz=SCAN_HZ, n_rays=180)
@@ -58,19 +46,9 @@ def _run(cfg: SlamNodeConfig, *, controller: bool = False, seq=None) -> Run:
     events: list[tuple[str, object]] = []
     for c, t in ((ch.SLAM_POSE, pose2D_t), (ch.SLAM_STATUS, slam_status_t), (ch.SLAM_MAP, occupancy_grid_t)):
         ls.bus.subscribe(c, t, lambda c_, m: events.append((c_, m)))
-    state = {"scan": 0, "odom": 0, "path_s": -math.inf}
+    state = {"path_s": -math.inf}
 
-    def tick(now: float) -> None:
-        while state["odom"] < len(seq.odom_t) and seq.odom_t[state["odom"]] <= now + 1e-9:
-            i = state["odom"]
-            m = pose2D_t()
-            m.utime = round(seq.odom_t[i] * 1e6)
-            m.x, m.y, m.theta = (float(v) for v in seq.odom[i])
-            ls.bus.publish(ch.MBOT_ODOMETRY, m)
-            state["odom"] += 1
-        while state["scan"] < len(seq.scans) and seq.scans[state["scan"]].utime * 1e-6 <= now + 1e-9:
-            ls.bus.publish(ch.LIDAR, _lidar(seq.scans[state["scan"]], period_us))
-            state["scan"] += 1
+    def give_path(now: float) -> None:
         if ctl is not None and not ctl.follower.active and now - state["path_s"] > 1.0:
             # A path to follow (a straight line far ahead: never finished), given again after each drop.
             p = path2D_t()
@@ -84,7 +62,7 @@ def _run(cfg: SlamNodeConfig, *, controller: bool = False, seq=None) -> Run:
             ls.bus.publish(ch.CONTROLLER_PATH, p)
             state["path_s"] = now
 
-    ls.scheduler.every(0.02, tick, phase_s=0.0)
+    sw.feed(ls, seq, revolution_us=period_us, after=give_path)
     ls.run_until(seq.duration_s)
     return Run(node, seq, events, ctl)
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import slam_worlds as sw
 from mazebot.geometry import compose, relative
 from mazebot.slam.backend import (
     Closure,
@@ -165,7 +166,6 @@ def _replayed(seq, checks: ClosureChecks) -> tuple[LoopClosure, np.ndarray]:
     """The filter's run over ``seq`` handed to a back end with ``checks`` (as offline.run does it, the
     filter never corrected); returns it and, per accepted closure, how far (m) its pose of the node lies
     from the exact truth's."""
-    from mazebot.geometry import interpolate_poses
     from mazebot.slam.config import SlamConfig
     from mazebot.slam.offline import run
 
@@ -176,15 +176,7 @@ def _replayed(seq, checks: ClosureChecks) -> tuple[LoopClosure, np.ndarray]:
         back.add(p, s)
         back.step()
     back.finish()
-    first: dict[int, int] = {}
-    for k, n in enumerate(back._traj_node):
-        first.setdefault(n, k)
-    truth = interpolate_poses(res.t_s, seq.truth_t, seq.truth)
-    err = []
-    for c in back.closures:
-        z = relative(truth[first[c.anchor]], truth[first[c.node]])
-        err.append(math.hypot(z[0] - c.pose[0], z[1] - c.pose[1]))
-    return back, np.asarray(err)
+    return back, sw.closure_errors(back, res.t_s, seq)
 
 
 def test_no_false_closure_on_the_repeating_corridor():

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+import slam_worlds as sw
 from mazebot.geometry import compose, relative
 from mazebot.slam.config import LoopClosureConfig, SlamConfig
 from mazebot.slam.offline import RawScan, Sequence, run
@@ -131,21 +132,11 @@ def corridor_run(speed_m_s: float = 0.8) -> Sequence:
 
 
 def closure_errors(seq: Sequence, res) -> np.ndarray:
-    """Per accepted closure: how far (m) its measured pose of the node lies from the truth's (the relation
-    between the node and the submap node it is tied to, from the exact truth at their scans' times)."""
-    from mazebot.geometry import interpolate_poses
-
+    """Per accepted closure: how far (m) its measured pose of the node lies from the truth's
+    (:func:`slam_worlds.closure_errors`)."""
     back = res.backend
     assert len(back._traj_node) == len(res.t_s)  # every filter pose was handed to the back end
-    first: dict[int, int] = {}
-    for k, n in enumerate(back._traj_node):
-        first.setdefault(n, k)
-    truth = interpolate_poses(res.t_s, seq.truth_t, seq.truth)
-    out = []
-    for c in back.closures:
-        z = relative(truth[first[c.anchor]], truth[first[c.node]])
-        out.append(math.hypot(z[0] - c.pose[0], z[1] - c.pose[1]))
-    return np.asarray(out)
+    return sw.closure_errors(back, res.t_s, seq)
 
 
 @pytest.mark.parametrize("submap_edges", [False, True])

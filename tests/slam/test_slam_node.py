@@ -7,11 +7,11 @@ import collections
 import numpy as np
 import pytest
 
+import slam_worlds as sw
 from mazebot import channels as ch
 from mazebot.io.mapfile import write_map
 from mazebot.metrics import ate
 from mazebot.msgs import (
-    lidar_t,
     mbot_slam_reset_t,
     occupancy_grid_t,
     particles_t,
@@ -25,29 +25,7 @@ from slam_worlds import drawn_grid, kidnapped_room, sequence
 
 def _feed(ls: Lockstep, room, with_odometry: bool = True) -> None:
     """A 50 Hz timer publishing the room's odometry and, when due, its scans (as lidar_t)."""
-    state = {"scan": 0, "odom": 0}
-
-    def tick(now: float) -> None:
-        while with_odometry and state["odom"] < len(room.odom_t) and room.odom_t[state["odom"]] <= now + 1e-9:
-            i = state["odom"]
-            m = pose2D_t()
-            m.utime = round(room.odom_t[i] * 1e6)
-            m.x, m.y, m.theta = (float(v) for v in room.odom[i])
-            ls.bus.publish(ch.MBOT_ODOMETRY, m)
-            state["odom"] += 1
-        while state["scan"] < len(room.scans) and room.scans[state["scan"]].utime * 1e-6 <= now + 1e-9:
-            s = room.scans[state["scan"]]
-            m = lidar_t()
-            m.utime = s.utime
-            m.num_ranges = len(s.ranges)
-            m.ranges = s.ranges.tolist()
-            m.thetas = s.thetas.tolist()
-            m.times = [s.utime] * len(s.ranges)
-            m.intensities = [0.0] * len(s.ranges)
-            ls.bus.publish(ch.LIDAR, m)
-            state["scan"] += 1
-
-    ls.scheduler.every(0.02, tick, phase_s=0.0)
+    sw.feed(ls, room, with_odometry=with_odometry)
 
 
 def _listen(ls: Lockstep) -> dict[str, list]:
