@@ -7,6 +7,7 @@ worse, and with the back end off (or in a mode other than full SLAM) nothing of 
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -23,8 +24,9 @@ from mazebot.runner import Lockstep
 from mazebot.slam.config import MBOT_ACTION_ONLY, LoopClosureConfig, SlamMode
 
 # Small submaps, so that the room's loop (11.5 m a lap) driven over four laps closes against earlier laps
-# (tests/slam/test_loop_bounded_step.py's settings).
-LC = LoopClosureConfig(submap_nodes=10, submap_travel_m=2.0, min_loop_travel_m=4.0)
+# (tests/slam/test_loop_bounded_step.py's settings). The hand-back's mechanics are tested with every
+# solution offered to the filter (no guard); test_the_guard_keeps_a_sharp_filter_map tests the guard.
+LC = LoopClosureConfig(submap_nodes=10, submap_travel_m=2.0, min_loop_travel_m=4.0, handback_guard=False)
 SCAN_HZ = 5.0
 
 
@@ -153,6 +155,20 @@ def test_every_correction_kept_in_the_graph_changes_nothing(off: Run) -> None:
     t_on, p_on = _published(run)
     t_off, p_off = _published(off)
     assert np.array_equal(t_on, t_off) and np.array_equal(p_on, p_off)
+
+
+def test_the_guard_keeps_a_sharp_filter_map(off: Run) -> None:
+    """With the guard (the default), a solution is handed back only when it sharpens the map round the
+    robot: on exact scans the filter's map is as sharp as the graph's, the solutions stay in the graph."""
+    guarded = dataclasses.replace(LC, handback_guard=True)
+    run = _run(SlamNodeConfig(particles=100, loop_closure=guarded, loop_closure_min_shift_m=0.0,
+                              loop_closure_min_shift_rad=0.0))
+    lc = run.node.summary()["loop_closure"]
+    assert lc["optimizations"] > 0 and lc["corrections_declined"] > 0
+    assert lc["corrections"] + lc["corrections_declined"] == lc["optimizations"]
+    a_off = ate(*_published(off), off.seq.truth_t, off.seq.truth).rmse_m
+    a_run = ate(*_published(run), run.seq.truth_t, run.seq.truth).rmse_m
+    assert a_run <= a_off + 0.005, (a_run, a_off)
 
 
 def test_off_no_back_end_and_no_signal(off: Run) -> None:

@@ -12,8 +12,9 @@ from mazebot.slam.backend import LoopClosure
 from mazebot.slam.config import LoopClosureConfig, SlamConfig
 from mazebot.slam.offline import run
 
-# Small submaps, so that two laps of the room's loop (11.5 m each) hold closures against the first lap.
-CFG = LoopClosureConfig(submap_nodes=10, submap_travel_m=2.0, min_loop_travel_m=4.0)
+# Small submaps, so that two laps of the room's loop (11.5 m each) hold closures against the first lap;
+# every node searched (no search spacing), so that both steps have many matches to defer and compare.
+CFG = LoopClosureConfig(submap_nodes=10, submap_travel_m=2.0, min_loop_travel_m=4.0, search_spacing_m=0.0)
 
 
 @pytest.fixture(scope="module")

@@ -185,7 +185,7 @@ class SlamNode:
         # The loop-closing back end, for the filter it was made for (a reset makes a new filter: a new one).
         self.backend: LoopClosure | None = None
         self._backend_slam: Slam | None = None
-        self._relocs = 0  # the filter's relocalizations at its previous update (a weak edge after one)
+        self._jumps = 0  # the filter's jumps at its previous update (Slam.jumps: a weak edge after one)
         self._fresh_map = False  # the filter's map was empty before the back end's first node
         self._lost_at_start = 0  # the filter's lost episodes when the back end started
         self.backend_s: list[float] = []  # per update with the back end on: its time (s) ...
@@ -350,7 +350,7 @@ class SlamNode:
             lc = replace(self.config.loop_closure, correct_filter=True)
             self.backend = LoopClosure(lc, c.mapping, c.sensor, keep_scans=False)  # live: bounded memory
             self._backend_slam = self.slam
-            self._relocs = self.slam.relocalizations
+            self._jumps = self.slam.jumps
             self._lost_at_start = self.slam.counters.lost_episodes
         assert self.backend is not None
         t0 = time.perf_counter()
@@ -361,12 +361,12 @@ class SlamNode:
             self.slam,
             pose,
             local,
-            weak=self.slam.relocalizations != self._relocs,
+            weak=self.slam.jumps != self._jumps,
             max_matches=self.max_matches,
             min_shift_m=self.config.loop_closure_min_shift_m if hand_back else math.inf,
             min_shift_rad=self.config.loop_closure_min_shift_rad if hand_back else math.inf,
         )
-        self._relocs = self.slam.relocalizations
+        self._jumps = self.slam.jumps
         self.backend_s.append(time.perf_counter() - t0)
         self.with_backend_s.append(update_s + self.backend_s[-1])
         if corr is None:

@@ -173,6 +173,7 @@ class LoopClosureStats:
     nodes: int = 0
     submaps: int = 0
     searches: int = 0  # scan-to-submap matches run
+    searches_spaced: int = 0  # ... and left out: the submap was searched from nearly here (search_spacing_m)
     found: int = 0  # matches above the score threshold
     accepted: int = 0  # ... unambiguous and confirmed by others: loop edges added
     rejected_ambiguous: int = 0  # above the threshold, but another pose of the window fit almost as well
@@ -183,6 +184,7 @@ class LoopClosureStats:
     outliers: int = 0  # loop edges the final solution leaves beyond the robust kernel's scale
     optimizations: int = 0
     corrections: int = 0
+    corrections_declined: int = 0  # solutions not handed to the filter: its map was as sharp (handback_guard)
     # The final choice (LoopClosure.choose): each trajectory's scan consistency (m; lower is sharper), and
     # whether the optimised trajectory was kept.
     consistency_filter_m: float = math.nan
@@ -210,6 +212,7 @@ class LoopClosureStats:
                 "nodes",
                 "submaps",
                 "searches",
+                "searches_spaced",
                 "found",
                 "accepted",
                 "rejected_ambiguous",
@@ -218,6 +221,7 @@ class LoopClosureStats:
                 "outliers",
                 "optimizations",
                 "corrections",
+                "corrections_declined",
                 "consistency_filter_m",
                 "consistency_graph_m",
                 "graph_kept",
@@ -328,8 +332,12 @@ class LoopClosure:
         self._pending = 0  # loop edges since the last optimisation
         self._since_opt = 0  # nodes since the last optimisation
         self._to_search: list[int] = []
+        self._untracked = False  # the filter was lost since the last pose given (untracked)
+        self._searched_by: dict[int, int] = {}  # per submap: the last node that searched it
         self._job: Iterator[int] | None = None  # the search under way (a bounded step may pause it)
         self._frame_poses: list[FloatArray] = []  # per node: the filter's pose when it was made
+        # per node: where the filter's map has its scan (its own pose, or the graph's at the last hand-back)
+        self._belief: list[FloatArray] = []
         self._candidates: list[Closure] = []  # matches waiting for support (see _confirm)
         self._recent: list[Closure] = []  # closures accepted within the last chain_nodes nodes
         self._from_anchor = np.zeros(3)  # the latest node's pose in the open submap's anchor frame
@@ -343,11 +351,14 @@ class LoopClosure:
     def add(self, pose: ArrayLike, scan: LocalScan, *, weak: bool = False) -> bool:
         """Take the filter's estimate ``pose`` (3,) for ``scan``; returns whether it became a node.
 
-        ``weak``: the filter's step since the last node is not to be trusted (it relocalised): the edge
-        gets a metre's and a radian's standard deviation instead.
+        ``weak``: the filter's step since the last node is not to be trusted (it jumped onto the map,
+        :attr:`~mazebot.slam.slam.Slam.jumps`, or was lost since, :meth:`untracked`): the edge gets a
+        metre's and a radian's standard deviation instead, and the closures place the nodes on each side.
         """
         p = np.asarray(pose, dtype=np.float64).reshape(3).copy()
         cfg = self.cfg
+        weak = weak or self._untracked
+        self._untracked = False
         made = self._last_frame is None
         if self._last_frame is None:
             self._new_node(p, scan, None, 0.0)
@@ -363,6 +374,11 @@ class LoopClosure:
         if self.keep_scans:
             self._traj_scan.append(scan)
         return made
+
+    def untracked(self) -> None:
+        """The filter was lost for an update (it maps nothing, and its pose is not a node): the next node's
+        edge spans a stretch it did not track, so it is weak (as after a jump, :meth:`add`)."""
+        self._untracked = True
 
     def _new_node(
         self, p: FloatArray, scan: LocalScan, rel: FloatArray | None, d: float, *, weak: bool = False
@@ -388,6 +404,7 @@ class LoopClosure:
             self.graph.add_edge(src, k, z, info_diag(sxy, sth))
         self._last_frame = p
         self._frame_poses.append(p.copy())
+        self._belief.append(p.copy())
         self._scans.append(scan)
         k = self.graph.n_nodes - 1
         self.stats.nodes += 1
@@ -478,6 +495,9 @@ class LoopClosure:
             center = relative(est[sm.anchor], est[node])
             if math.hypot(center[0], center[1]) > sm.radius_m + cfg.window_xy_m:
                 continue
+            if self._searched_recently(si, node, est):
+                self.stats.searches_spaced += 1
+                continue
             # Rank by how near the node comes to the submap's own nodes: those submaps saw this place.
             reach.append(
                 (
@@ -499,6 +519,7 @@ class LoopClosure:
                 t0 = time.perf_counter()
             searched = True
             self.stats.searches += 1
+            self._searched_by[si] = node
             m = match_scan(
                 sm.match_grid(cfg),
                 pts,
@@ -565,6 +586,17 @@ class LoopClosure:
             self._confirm(node)
             self.stats.search_seconds.append(spent + time.perf_counter() - t0)
             yield node
+
+    def _searched_recently(self, si: int, node: int, est: FloatArray) -> bool:
+        """Whether submap ``si`` was searched by a node within ``search_spacing_m`` of travel and
+        ``search_spacing_rad`` of heading before ``node``."""
+        cfg = self.cfg
+        last = self._searched_by.get(si)
+        if last is None or cfg.search_spacing_m <= 0:
+            return False
+        turned = abs(math.remainder(float(est[node, 2] - est[last, 2]), math.tau))
+        near = self._travel[node] - self._travel[last] < cfg.search_spacing_m
+        return near and turned < cfg.search_spacing_rad
 
     def _unique(self, sm: Submap, pts: FloatArray, pose: FloatArray, score: float) -> bool:
         """Whether the match at ``pose`` is still the best, by ``runner_up_margin``, of a window of
@@ -774,6 +806,31 @@ class LoopClosure:
         self.stats.optimize_seconds.append(time.perf_counter() - t0)
         return Correction(frm, to, time.perf_counter() - t0)
 
+    def sharpens(self) -> bool:
+        """Whether the current solution draws a sharper map round the latest node than the poses the
+        filter's map holds (``handback_guard``): :func:`~mazebot.slam.submaps.scan_consistency` of the
+        nearest nodes' scans (within ``handback_radius_m`` on the solution, at most
+        ``handback_max_nodes``) at both sets of poses, lower by ``handback_margin`` of the filter's at
+        least; times are added to the last optimisation's."""
+        t0 = time.perf_counter()
+        cfg = self.cfg
+        est = self.node_poses()
+        belief = np.asarray(self._belief, dtype=np.float64).reshape(-1, 3)
+        d = np.hypot(est[:, 0] - est[-1, 0], est[:, 1] - est[-1, 1])
+        near = np.flatnonzero(d <= cfg.handback_radius_m)
+        near = near[np.argsort(d[near], kind="stable")[: cfg.handback_max_nodes]]
+        scans = [self._scans[k] for k in near]
+        now = scan_consistency(est[near], scans, self.mapping)
+        held = scan_consistency(belief[near], scans, self.mapping)
+        if self.stats.optimize_seconds:
+            self.stats.optimize_seconds[-1] += time.perf_counter() - t0
+        return bool(now < (1.0 - cfg.handback_margin) * held)
+
+    def adopted(self) -> None:
+        """The filter took the current solution (:func:`adopt` on :meth:`render_nodes`): its map now holds
+        every node's scan at the solution's pose."""
+        self._belief = [p.copy() for p in self.node_poses()]
+
     def decline(self, corr: Correction) -> None:
         """Leave the filter as it is after ``corr`` (with ``correct_filter``): the graph keeps its
         solution, and the next node is tied to the latest one by the filter's own step, as without
@@ -899,12 +956,15 @@ def feed(
     with ``LoopClosureConfig.correct_filter`` a correction is handed to the filter (:func:`adopt`, on the
     map re-rendered from the nodes' scans; that time is added to the closure's ``optimize_time``).
 
-    ``weak``: the filter relocalised since its last update (:meth:`LoopClosure.add`). A correction that
-    would move the filter's pose by at most ``min_shift_m`` and ``min_shift_rad`` is not handed back
-    (:meth:`LoopClosure.decline`; 0, 0: every one is). Returns the correction handed to the filter, None
-    when there was none (or it was not handed back).
+    ``weak``: the filter jumped since its last update (``Slam.jumps``, :meth:`LoopClosure.add`). A
+    correction that would move the filter's pose by at most ``min_shift_m`` and ``min_shift_rad`` is not
+    handed back (:meth:`LoopClosure.decline`; 0, 0: every one is), nor, with ``handback_guard``, one that
+    does not sharpen the map round the robot (:meth:`LoopClosure.sharpens`). Returns the correction
+    handed to the filter, None when there was none (or it was not handed back).
     """
-    if not slam.lost:
+    if slam.lost:
+        back.untracked()
+    else:
         back.add(pose, scan, weak=weak)
     corr = back.step(max_matches=max_matches)
     if corr is None or not back.cfg.correct_filter:
@@ -916,8 +976,13 @@ def feed(
     ):
         back.decline(corr)
         return None
+    if back.cfg.handback_guard and not back.sharpens():
+        back.decline(corr)
+        back.stats.corrections_declined += 1
+        return None
     t1 = time.perf_counter()
     adopt(slam, back.render_nodes(slam.grid.spec if slam.grid is not None else None), to)
+    back.adopted()
     back.stats.corrections += 1
     back.stats.optimize_seconds[-1] += time.perf_counter() - t1  # a closure's time includes the re-render
     return corr

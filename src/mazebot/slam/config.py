@@ -525,6 +525,13 @@ class LoopClosureConfig:
     # 35,000 searches for 905 nodes without a budget). Unbounded by default: a budget of 3 cut CSAIL's
     # searches from 6623 to 1130 but left ACES (seed 0) without a single match (found 0, ATE 0.26 m).
     max_searches_per_node: int = 1000
+    # A submap is searched again only by a node at least this far (travel) or this far (heading) from the
+    # last node that searched it: a scan a few decimetres on from the last one searched sees the same
+    # walls, and its match against the same submap adds little (Cartographer samples each submap's
+    # constraint searches at a fixed ratio, 0.3; a spacing in metres does not thin the logs whose scans
+    # are already a metre apart, ACES, and thins Freiburg 079's, 0.2 m apart). 0 searches every node.
+    search_spacing_m: float = 0.5
+    search_spacing_rad: float = 0.5
     match_points: int = 180  # endpoints matched (evenly subsampled hits)
     match_max_range_m: float = 15.0  # endpoints farther than this are not matched (few cells apart in angle)
     hit_sigma_m: float = 0.05  # the hit field's spread: one 5 cm cell
@@ -586,6 +593,18 @@ class LoopClosureConfig:
     # with hand-back, 0.142/0.167 without; but CSAIL 0.093/0.105 -> 0.165/0.108 with, 0.093/0.105 without
     # (a correction moves the filter onto the graph's error, and the filter maps on from there).
     correct_filter: bool = False
+    # ... and only when the correction sharpens the map round the robot: the scans of the nodes within
+    # handback_radius_m of it (at most handback_max_nodes, the nearest) agree better with the map they
+    # draw at the optimised poses than at the poses the filter's map was drawn at
+    # (submaps.scan_consistency, the final choice's measure, kept local). A filter whose map is already
+    # consistent keeps it: the graph's own drift over a building is then not handed to it.
+    # Sharper means by handback_margin at least (a fraction of the filter's): two maps equally sharp
+    # score a few per cent apart by chance (the cells' quantisation), and a hand-back on a coin flip
+    # passes on the graph's drift (the Intel floor, explored: 32 of 123 solutions passed without it).
+    handback_guard: bool = True
+    handback_radius_m: float = 10.0
+    handback_max_nodes: int = 150
+    handback_margin: float = 0.05
 
     def __post_init__(self) -> None:
         positive(
@@ -614,6 +633,9 @@ class LoopClosureConfig:
             self,
             "cov_n_rad",
             "min_loop_travel_m",
+            "search_spacing_m",
+            "search_spacing_rad",
+            "handback_radius_m",
             "runner_up_margin",
             "odom_sigma_per_m",
             "odom_sigma_rad_per_m",
@@ -625,11 +647,12 @@ class LoopClosureConfig:
             "depth",
             "match_points",
             "max_searches_per_node",
+            "handback_max_nodes",
             "optimize_every_nodes",
             "min_chain",
             "chain_nodes",
             "min_chain_submaps",
         )
-        fraction(self, "min_score")
+        fraction(self, "min_score", "handback_margin")
         instance(self, "kernel", RobustKernel)
         instance(self, "solver", PoseGraphSolver)

@@ -114,7 +114,7 @@ def run(
         back = LoopClosure(loop_closure, cfg.mapping, cfg.sensor)
     back_s: list[float] = []
     handed: list[bool] = []  # per kept pose: whether the back end was given it
-    relocs = 0
+    jumps = 0
     n = len(seq.scans)
     for i, s in enumerate(seq.scans):
         prepared = pipe.prepare(s.ranges, s.thetas, s.times_us, s.utime, odom)
@@ -131,8 +131,8 @@ def run(
                     kept.append(local)
                 if back is not None:
                     handed.append(not slam.lost)  # a lost filter's pose is not a node (feed)
-                    back_s.append(_back_step(back, slam, res, local, relocs, backend_max_matches))
-                    relocs = slam.relocalizations
+                    back_s.append(_back_step(back, slam, res, local, jumps, backend_max_matches))
+                    jumps = slam.jumps
         if progress is not None:
             progress(i + 1, n)
     out = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
@@ -178,7 +178,7 @@ def _back_step(
     slam: Slam,
     res: UpdateResult,
     scan: LocalScan,
-    relocs: int,
+    jumps: int,
     max_matches: int | None = None,
 ) -> float:
     """Hand one update to the back end (:func:`~mazebot.slam.backend.feed`: a node, its pending work, at
@@ -186,7 +186,7 @@ def _back_step(
     from .backend import feed
 
     t0 = time.perf_counter()
-    feed(back, slam, res.pose, scan, weak=slam.relocalizations != relocs, max_matches=max_matches)
+    feed(back, slam, res.pose, scan, weak=slam.jumps != jumps, max_matches=max_matches)
     return time.perf_counter() - t0
 
 

@@ -234,6 +234,15 @@ class Slam:
         return self.counters.relocalizations
 
     @property
+    def jumps(self) -> int:
+        """Updates where the pose did not follow from the last one by tracking: relocalisations, correlative
+        searches accepted (a jump of up to the search window onto the map) and lost episodes begun. The
+        back end weakens its edge across one (:meth:`~mazebot.slam.backend.LoopClosure.add`): such a step
+        re-aligns the pose to the map instead of measuring the motion."""
+        c = self.counters
+        return c.relocalizations + c.search_accepted + c.lost_episodes
+
+    @property
     def converged_at(self) -> int | None:
         """Update count when the cloud last (re)converged."""
         return self.counters.converged_at
