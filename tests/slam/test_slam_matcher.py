@@ -18,6 +18,7 @@ from mazebot.slam.matcher import (
     _mean_at,
     _pool_level,
     angle_step,
+    best_elsewhere,
     match_scan,
 )
 
@@ -161,3 +162,49 @@ def test_a_corridor_is_ambiguous_along_its_axis() -> None:
                    min_score=0.5, runner_up_margin=0.05, exclude_m=0.3)
     assert m is not None
     assert m.runner_up > m.score - 0.05
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), min_score=st.sampled_from([0.0, 0.2, 0.4]))
+def test_best_elsewhere_is_the_exhaustive_best_outside_the_disc(seed: int, min_score: float) -> None:
+    """One search of the window round ``pose`` with a disc of ``exclude_m`` round its position left out:
+    the exhaustive search's best there (every heading of the window), or -inf when none is above
+    ``min_score``."""
+    rng = np.random.default_rng(seed)
+    mg = MatchGrid(_random_grid(seed), 0.05, 4, 0)
+    pts = rng.uniform(-2.0, 2.0, size=(25, 2))
+    pose = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-math.pi, math.pi)])
+    half, half_rad, exclude = 6, 0.02, 0.15
+    got = best_elsewhere(mg, pts, pose, half_xy_m=half * 0.05, half_rad=half_rad, exclude_m=exclude,
+                         min_score=min_score, max_range_m=30.0)
+    step = angle_step(pts, 0.05, 30.0)
+    cx, cy, _ = _discretize(mg, pose, pts, half, math.ceil(half_rad / step), step)
+    want = twins.branch_and_bound(mg.levels, cx, cy, 2 * half + 1, 2 * half + 1, min_score, half, half, 9)
+    if want is None:
+        assert got == -math.inf
+    else:
+        assert got == pytest.approx(want[3], abs=1e-6)
+
+
+def test_a_match_is_unique_in_a_room_and_not_in_a_corridor() -> None:
+    """The verify window's question (backend.LoopClosure._runner_up): nothing else scores within 0.05 of a
+    match in a room without symmetry; along a corridor the same scan fits a metre further on."""
+    room = _room()
+    truth = np.array([0.4, -0.3, 0.3])
+    pts = _scan_points(room, truth)
+    mg = MatchGrid(room, 0.05, 7, 0)
+    m = match_scan(mg, pts, truth + np.array([0.3, -0.2, 0.1]), half_xy_m=1.0, half_rad=0.4, min_score=0.5,
+                   runner_up_margin=None, exclude_m=0.3)
+    assert m is not None and m.runner_up == -math.inf  # not searched: the caller asks best_elsewhere
+    kw = {"half_xy_m": 2.0, "half_rad": 0.4, "exclude_m": 0.3, "max_range_m": 30.0}
+    assert best_elsewhere(mg, pts, m.pose, min_score=m.score - 0.05, **kw) == -math.inf
+    corridor = OccupancyGrid.empty(GridSpec(-10.0, -2.0, 0.05, 400, 80))
+    corridor.cells[30, :] = 20
+    corridor.cells[50, :] = 20
+    cp = _scan_points(corridor, np.array([0.0, 0.0, 0.0]), n=90)
+    cp = cp[np.hypot(cp[:, 0], cp[:, 1]) < 4.0]
+    cg = MatchGrid(corridor, 0.05, 7, 0)
+    cm = match_scan(cg, cp, np.array([0.3, 0.05, 0.02]), half_xy_m=1.0, half_rad=0.2, min_score=0.5,
+                    runner_up_margin=None, exclude_m=0.3)
+    assert cm is not None
+    assert best_elsewhere(cg, cp, cm.pose, min_score=cm.score - 0.05, **kw) > cm.score - 0.05

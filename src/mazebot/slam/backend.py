@@ -39,7 +39,7 @@ from ..geometry import compose, relative
 from ..grid import GridSpec, OccupancyGrid
 from .config import LoopClosureConfig, MappingConfig, PoseGraphSolver, RefineConfig, SensorModelConfig
 from .mapping import extend_hits
-from .matcher import MatchGrid, match_covariance, match_scan
+from .matcher import MatchGrid, MatchResult, best_elsewhere, match_covariance, match_scan
 from .pose_graph import PoseGraph, info_diag, residuals, solve, solve_gtsam
 from .refine import inlier_fraction, refine_pose
 from .scan import LocalScan, subsample_indices
@@ -527,14 +527,16 @@ class LoopClosure:
                 half_xy_m=cfg.window_xy_m,
                 half_rad=cfg.window_rad,
                 min_score=cfg.min_score,
-                runner_up_margin=cfg.runner_up_margin,
+                # the verify window's search (_runner_up) covers this one's runner-up when it holds it
+                runner_up_margin=None if cfg.verify_xy_m >= 2 * cfg.window_xy_m else cfg.runner_up_margin,
                 exclude_m=cfg.exclude_m,
                 max_range_m=cfg.match_max_range_m,
             )
             if m is None:
                 continue
             self.stats.found += 1
-            if m.runner_up > m.score - cfg.runner_up_margin or not self._unique(sm, pts, m.pose, m.score):
+            runner = self._runner_up(sm, pts, m)
+            if runner > m.score - cfg.runner_up_margin:
                 self.stats.rejected_ambiguous += 1
                 continue
             pose = self._polish(sm, m.pose, pts)
@@ -577,7 +579,7 @@ class LoopClosure:
                     near,
                     z,
                     m.score,
-                    m.runner_up,
+                    runner,
                     np.asarray(np.linalg.inv(cov), dtype=np.float64),
                     sigma,
                 )
@@ -598,29 +600,32 @@ class LoopClosure:
         near = self._travel[node] - self._travel[last] < cfg.search_spacing_m
         return near and turned < cfg.search_spacing_rad
 
-    def _unique(self, sm: Submap, pts: FloatArray, pose: FloatArray, score: float) -> bool:
-        """Whether the match at ``pose`` is still the best, by ``runner_up_margin``, of a window of
-        ``verify_xy_m`` around it (any pose more than ``exclude_m`` away scoring higher, or nearly as
-        high, makes it one copy of a repeating structure)."""
+    def _runner_up(self, sm: Submap, pts: FloatArray, m: MatchResult) -> float:
+        """The best score of another place (more than ``exclude_m`` from the match ``m``) within the search
+        window and within ``verify_xy_m`` of the match, above ``m.score − runner_up_margin`` (−inf: none).
+
+        A scan that fits two places almost equally is one copy of a repeating structure (a corridor seen
+        from inside, a row of identical rooms). The verify window, centred on the match, holds the search
+        window when it is at least twice as wide (the match lies within ``window_xy_m`` of the window's
+        centre), and then one search of it answers for both (:func:`match_scan` leaves its own out).
+        """
         cfg = self.cfg
-        if cfg.verify_xy_m <= cfg.window_xy_m:
-            return True
-        v = match_scan(
-            sm.match_grid(cfg),
-            pts,
-            pose,
-            half_xy_m=cfg.verify_xy_m,
-            half_rad=cfg.window_rad,
-            min_score=score - cfg.runner_up_margin,
-            runner_up_margin=cfg.runner_up_margin,
-            exclude_m=cfg.exclude_m,
-            max_range_m=cfg.match_max_range_m,
-        )
-        if v is None:  # not even the match itself: it scored below its own score less the margin (never)
-            return False
-        if math.hypot(v.pose[0] - pose[0], v.pose[1] - pose[1]) > cfg.exclude_m:
-            return False
-        return not (v.runner_up > v.score - cfg.runner_up_margin)
+        runner = m.runner_up
+        if cfg.verify_xy_m > cfg.window_xy_m:
+            runner = max(
+                runner,
+                best_elsewhere(
+                    sm.match_grid(cfg),
+                    pts,
+                    m.pose,
+                    half_xy_m=cfg.verify_xy_m,
+                    half_rad=cfg.window_rad,
+                    exclude_m=cfg.exclude_m,
+                    min_score=m.score - cfg.runner_up_margin,
+                    max_range_m=cfg.match_max_range_m,
+                ),
+            )
+        return runner
 
     def _implied(self, c: Closure, est: FloatArray) -> FloatArray:
         """How closure ``c`` would move its node from the graph's estimate (in the node's frame)."""

@@ -553,7 +553,8 @@ class LoopClosureConfig:
     min_chain_submaps: int = 2
     # A match must also be the unambiguous best of a window of +-verify_xy_m around it: a structure that
     # repeats with a period longer than the search window (a corridor's doorways every 2 m) shows only one
-    # of its copies to the search; the larger window holds two.
+    # of its copies to the search; the larger window holds two. At twice window_xy_m or more it holds the
+    # search window too, and one search answers for both (backend.LoopClosure._runner_up).
     verify_xy_m: float = 3.0
     chain_agree_m: float = 0.15
     chain_agree_rad: float = 0.05

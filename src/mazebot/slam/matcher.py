@@ -33,7 +33,7 @@ from ..jit import kernel
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MatchGrid", "MatchResult", "match_covariance", "match_scan"]
+__all__ = ["MatchGrid", "MatchResult", "best_elsewhere", "match_covariance", "match_scan"]
 
 
 @kernel
@@ -264,13 +264,15 @@ def _discretize(mg: MatchGrid, center: FloatArray, points: FloatArray, half_cell
 
 
 def match_scan(mg: MatchGrid, points: ArrayLike, center: ArrayLike, *, half_xy_m: float, half_rad: float,
-               min_score: float, runner_up_margin: float, exclude_m: float, max_range_m: float = 30.0
+               min_score: float, runner_up_margin: float | None, exclude_m: float, max_range_m: float = 30.0
                ) -> MatchResult | None:
     """The pose within the window around ``center`` (submap frame) where ``points`` (m, 2, robot frame)
     fit ``mg`` best, if it scores above ``min_score``; and the best score elsewhere.
 
     The runner-up is searched only above ``score − runner_up_margin`` (so most of it prunes at once), over
-    leaves more than ``exclude_m`` from the best. Returns None when nothing scores above ``min_score``.
+    leaves more than ``exclude_m`` from the best; ``runner_up_margin=None`` leaves it out (``runner_up``
+    −inf: the caller asks :func:`best_elsewhere` over a window that holds this one). Returns None when
+    nothing scores above ``min_score``.
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
     c = np.asarray(center, dtype=np.float64).reshape(3)
@@ -288,13 +290,38 @@ def match_scan(mg: MatchGrid, points: ArrayLike, center: ArrayLike, *, half_xy_m
         return None
     a, dx, dy, score = int(out[0]), int(out[1]), int(out[2]), float(out[3])
     pose = np.array([c[0] + (dx - half) * res, c[1] + (dy - half) * res, math.remainder(ths[a], 2 * math.pi)])
-    r_cells = round(exclude_m / res)
-    out2 = np.empty(4)
-    scored += _branch_and_bound(
-        mg.levels, cx, cy, n, n, score - runner_up_margin, dx, dy, r_cells * r_cells, out2
-    )
-    runner = float(out2[3]) if out2[0] >= 0 else -math.inf
+    runner = -math.inf
+    if runner_up_margin is not None:
+        r_cells = round(exclude_m / res)
+        out2 = np.empty(4)
+        scored += _branch_and_bound(
+            mg.levels, cx, cy, n, n, score - runner_up_margin, dx, dy, r_cells * r_cells, out2
+        )
+        runner = float(out2[3]) if out2[0] >= 0 else -math.inf
     return MatchResult(pose, score, runner, int(scored))
+
+
+def best_elsewhere(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_xy_m: float, half_rad: float,
+                   exclude_m: float, min_score: float, max_range_m: float = 30.0) -> float:
+    """The best score above ``min_score`` of the window around ``pose`` (submap frame) more than
+    ``exclude_m`` from ``pose``'s position (every heading of the window); −inf when none is above it.
+
+    One search answers whether a match at ``pose`` is unique in a larger window: with ``min_score`` its
+    score less a margin, anything found is a second place the scan fits about as well.
+    """
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    p = np.asarray(pose, dtype=np.float64).reshape(3)
+    if pts.shape[0] == 0:
+        return -math.inf
+    res = mg.spec.meters_per_cell
+    half = max(0, round(half_xy_m / res))
+    step = angle_step(pts, res, max_range_m)
+    cx, cy, _ = _discretize(mg, p, pts, half, max(0, math.ceil(half_rad / step)), step)
+    r_cells = round(exclude_m / res)
+    out = np.empty(4)
+    _branch_and_bound(mg.levels, cx, cy, 2 * half + 1, 2 * half + 1, float(min_score), half, half,
+                      r_cells * r_cells, out)
+    return float(out[3]) if out[0] >= 0 else -math.inf
 
 
 def match_covariance(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_xy_m: float, half_rad: float,
