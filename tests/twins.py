@@ -919,7 +919,38 @@ def branch_and_bound(
     return best
 
 
+def rotated_cells(
+    cos_t: np.ndarray, sin_t: np.ndarray, x0: float, y0: float, points: np.ndarray, origin_x: float,
+    origin_y: float, res: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Twin of matcher._rotated_cells: the (A, M) cells of the turned and moved points, by broadcasting."""
+    c, s = cos_t[:, None], sin_t[:, None]
+    wx = x0 + c * points[None, :, 0] - s * points[None, :, 1]
+    wy = y0 + s * points[None, :, 0] + c * points[None, :, 1]
+    return np.floor((wx - origin_x) / res).astype(np.int64), np.floor((wy - origin_y) / res).astype(np.int64)
+
+
+def window_scores(
+    level: np.ndarray, points: np.ndarray, x: float, y: float, cos_t: np.ndarray, sin_t: np.ndarray,
+    off: np.ndarray, origin_x: float, origin_y: float, res: float
+) -> np.ndarray:
+    """Twin of matcher._window_scores: the (A, X, Y) mean hit field of the shifted, turned points."""
+    h, w = level.shape
+    out = np.zeros((cos_t.size, off.size, off.size))
+    for a, (c, s) in enumerate(zip(cos_t, sin_t, strict=True)):
+        wx = x + c * points[:, 0] - s * points[:, 1]
+        wy = y + s * points[:, 0] + c * points[:, 1]
+        ix = np.floor((wx[None, :] + off[:, None] - origin_x) / res).astype(np.int64)  # (X, M)
+        iy = np.floor((wy[None, :] + off[:, None] - origin_y) / res).astype(np.int64)  # (Y, M)
+        ok = ((ix >= 0) & (ix < w))[:, None, :] & ((iy >= 0) & (iy < h))[None, :, :]
+        v = level[np.clip(iy, 0, h - 1)[None, :, :], np.clip(ix, 0, w - 1)[:, None, :]].astype(np.float64)
+        out[a] = np.where(ok, v, 0.0).mean(axis=2)
+    return out
+
+
 TWINS.update({
+    "mazebot.slam.matcher._window_scores": window_scores,
+    "mazebot.slam.matcher._rotated_cells": rotated_cells,
     "mazebot.slam.matcher._pool_level": pool_level,
     "mazebot.slam.matcher._mean_at": mean_at,
     "mazebot.slam.matcher._branch_and_bound": branch_and_bound,

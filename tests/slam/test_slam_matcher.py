@@ -17,6 +17,8 @@ from mazebot.slam.matcher import (
     _discretize,
     _mean_at,
     _pool_level,
+    _rotated_cells,
+    _window_scores,
     angle_step,
     best_elsewhere,
     match_scan,
@@ -56,6 +58,37 @@ def test_mean_at_matches_its_twin(seed: int, m: int, dx: int, dy: int) -> None:
     cx = rng.integers(-10, 45, size=m).astype(np.int64)
     cy = rng.integers(-10, 40, size=m).astype(np.int64)
     assert _mean_at(level, cx, cy, dx, dy) == pytest.approx(twins.mean_at(level, cx, cy, dx, dy), abs=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), a=st.integers(1, 40), m=st.integers(0, 60))
+def test_rotated_cells_match_their_twin(seed: int, a: int, m: int) -> None:
+    """The same cells as numpy's broadcast, to the cell (points on cell borders included)."""
+    rng = np.random.default_rng(seed)
+    ths = rng.uniform(-math.pi, math.pi, a)
+    pts = rng.uniform(-15.0, 15.0, size=(m, 2))
+    pts[: m // 3] = np.round(pts[: m // 3] / 0.05) * 0.05
+    x0, y0, ox, oy = (float(v) for v in rng.uniform(-20.0, 20.0, 4))
+    ix = np.empty((a, m), dtype=np.int64)
+    iy = np.empty_like(ix)
+    _rotated_cells(np.cos(ths), np.sin(ths), x0, y0, pts, ox, oy, 0.05, ix, iy)
+    wx, wy = twins.rotated_cells(np.cos(ths), np.sin(ths), x0, y0, pts, ox, oy, 0.05)
+    np.testing.assert_array_equal(ix, wx)
+    np.testing.assert_array_equal(iy, wy)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.integers(1, 40), n_off=st.integers(1, 7))
+def test_window_scores_match_their_twin(seed: int, m: int, n_off: int) -> None:
+    rng = np.random.default_rng(seed)
+    level = rng.random((40, 50)).astype(np.float32)
+    pts = rng.uniform(-1.5, 1.5, size=(m, 2))
+    ths = rng.uniform(-math.pi, math.pi, 3)
+    off = (np.arange(n_off) - n_off // 2) * 0.05
+    out = np.empty((3, n_off, n_off))
+    _window_scores(level, pts, 0.2, -0.1, np.cos(ths), np.sin(ths), off, -1.25, -1.0, 0.05, out)
+    want = twins.window_scores(level, pts, 0.2, -0.1, np.cos(ths), np.sin(ths), off, -1.25, -1.0, 0.05)
+    np.testing.assert_allclose(out, want, atol=1e-6)
 
 
 @settings(max_examples=15, deadline=None)

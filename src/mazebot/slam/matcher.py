@@ -248,19 +248,33 @@ def angle_step(points: FloatArray, res_m: float, max_range_m: float) -> float:
     return math.acos(max(-1.0, 1.0 - res_m * res_m / (2.0 * d * d)))
 
 
+@kernel
+def _rotated_cells(cos_t: FloatArray, sin_t: FloatArray, x0: float, y0: float, points: FloatArray,
+                   origin_x: float, origin_y: float, res: float, ix: NDArray[np.int64],
+                   iy: NDArray[np.int64]) -> None:
+    """``ix, iy`` (A, M): the cells of ``points`` (M, 2) turned by each heading (its cos and sin, A) and
+    moved to (x0, y0): ``floor((x0 + c px − s py − origin_x) / res)`` and the same in y."""
+    for a in range(cos_t.shape[0]):
+        c = cos_t[a]
+        s = sin_t[a]
+        for k in range(points.shape[0]):
+            px = points[k, 0]
+            py = points[k, 1]
+            ix[a, k] = int(math.floor((x0 + c * px - s * py - origin_x) / res))  # noqa: RUF046 - numba
+            iy[a, k] = int(math.floor((y0 + s * px + c * py - origin_y) / res))  # noqa: RUF046 - numba
+
+
 def _discretize(mg: MatchGrid, center: FloatArray, points: FloatArray, half_cells: int, n_half_ang: int,
                 step_rad: float) -> tuple[NDArray[np.int64], NDArray[np.int64], FloatArray]:
     """The endpoints' cells (A, M) at each heading for the window's corner offset, and the headings (A,)."""
     res = mg.spec.meters_per_cell
     ths = center[2] + step_rad * np.arange(-n_half_ang, n_half_ang + 1)
-    c, s = np.cos(ths)[:, None], np.sin(ths)[:, None]
-    x0 = center[0] - half_cells * res
-    y0 = center[1] - half_cells * res
-    wx = x0 + c * points[None, :, 0] - s * points[None, :, 1]
-    wy = y0 + s * points[None, :, 0] + c * points[None, :, 1]
-    ix = np.floor((wx - mg.spec.origin_x) / res).astype(np.int64)
-    iy = np.floor((wy - mg.spec.origin_y) / res).astype(np.int64)
-    return np.ascontiguousarray(ix), np.ascontiguousarray(iy), ths
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    ix = np.empty((ths.size, pts.shape[0]), dtype=np.int64)
+    iy = np.empty_like(ix)
+    _rotated_cells(np.cos(ths), np.sin(ths), float(center[0] - half_cells * res),
+                   float(center[1] - half_cells * res), pts, mg.spec.origin_x, mg.spec.origin_y, res, ix, iy)
+    return ix, iy, ths
 
 
 def match_scan(mg: MatchGrid, points: ArrayLike, center: ArrayLike, *, half_xy_m: float, half_rad: float,
@@ -324,6 +338,30 @@ def best_elsewhere(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_xy
     return float(out[3]) if out[0] >= 0 else -math.inf
 
 
+@kernel
+def _window_scores(level: NDArray[np.float32], points: FloatArray, x: float, y: float, cos_t: FloatArray,
+                   sin_t: FloatArray, off: FloatArray, origin_x: float, origin_y: float, res: float,
+                   out: FloatArray) -> None:
+    """``out[a, i, j]``: the mean of ``level`` at ``points`` (M, 2, robot frame) placed at
+    (x + off[i], y + off[j]) with heading a (its cos and sin); off-grid endpoints count 0."""
+    h, w = level.shape
+    m = points.shape[0]
+    for a in range(cos_t.shape[0]):
+        c = cos_t[a]
+        s = sin_t[a]
+        for i in range(off.shape[0]):
+            for j in range(off.shape[0]):
+                total = 0.0
+                for k in range(m):
+                    wx = x + c * points[k, 0] - s * points[k, 1]
+                    wy = y + s * points[k, 0] + c * points[k, 1]
+                    ix = int(math.floor((wx + off[i] - origin_x) / res))  # noqa: RUF046 - numba
+                    iy = int(math.floor((wy + off[j] - origin_y) / res))  # noqa: RUF046 - numba
+                    if 0 <= ix < w and 0 <= iy < h:
+                        total += level[iy, ix]
+                out[a, i, j] = total / m
+
+
 def match_covariance(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_xy_m: float, half_rad: float,
                      n_rad: int, information_points: float) -> FloatArray:
     """The covariance (3, 3, submap frame) of a match at ``pose``: the spread of the score surface around it
@@ -340,21 +378,13 @@ def match_covariance(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_
     p = np.asarray(pose, dtype=np.float64).reshape(3)
     res = mg.spec.meters_per_cell
     h = max(1, round(half_xy_m / res))
-    off = np.arange(-h, h + 1) * res
+    off = np.arange(-h, h + 1, dtype=np.float64) * res
     dth = np.linspace(-half_rad, half_rad, 2 * n_rad + 1) if n_rad > 0 else np.zeros(1)
-    lvl = mg.levels[0]
-    scores = np.empty((dth.size, off.size, off.size))
-    for a, d in enumerate(dth):
-        c, s = math.cos(p[2] + d), math.sin(p[2] + d)
-        wx = p[0] + c * pts[:, 0] - s * pts[:, 1]
-        wy = p[1] + s * pts[:, 0] + c * pts[:, 1]
-        ix = np.floor((wx[None, :] + off[:, None] - mg.spec.origin_x) / res).astype(np.int64)  # (X, M)
-        iy = np.floor((wy[None, :] + off[:, None] - mg.spec.origin_y) / res).astype(np.int64)  # (Y, M)
-        okx = (ix >= 0) & (ix < mg.spec.width)
-        oky = (iy >= 0) & (iy < mg.spec.height)
-        v = lvl[np.clip(iy, 0, mg.spec.height - 1)[None, :, :], np.clip(ix, 0, mg.spec.width - 1)[:, None, :]]
-        v = np.where(okx[:, None, :] & oky[None, :, :], v, 0.0)
-        scores[a] = v.mean(axis=2) if pts.shape[0] else 0.0  # [x, y]
+    scores = np.zeros((dth.size, off.size, off.size))  # [heading, x offset, y offset]
+    if pts.shape[0]:
+        _window_scores(mg.levels[0], np.ascontiguousarray(pts), float(p[0]), float(p[1]),
+                       np.cos(p[2] + dth), np.sin(p[2] + dth), off, mg.spec.origin_x, mg.spec.origin_y, res,
+                       scores)
     w = np.exp(information_points * (scores - scores.max()))
     w /= w.sum()
     gth, gx, gy = np.meshgrid(dth, off, off, indexing="ij")

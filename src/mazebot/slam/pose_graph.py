@@ -278,9 +278,7 @@ def solve_gtsam(graph: PoseGraph, *, kernel: RobustKernel = RobustKernel.HUBER, 
     params.setMaxIterations(iterations)
     params.setRelativeErrorTol(tolerance)
     res = gtsam.LevenbergMarquardtOptimizer(fg, init, params).optimize()
-    out = np.array(
-        [[res.atPose2(k).x(), res.atPose2(k).y(), res.atPose2(k).theta()] for k in range(x.shape[0])]
-    )
+    out = np.asarray(gtsam.utilities.extractPose2(res), dtype=np.float64).reshape(-1, 3)  # keys 0..n-1
     c0 = cost(x, graph, kernel, delta)
     return SolveResult(out, c0, cost(out, graph, kernel, delta), iterations, time.perf_counter() - t0)
 
