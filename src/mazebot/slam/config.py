@@ -265,7 +265,14 @@ class RefineConfig:
     # so search a window around the pose exhaustively, as a correlative scan matcher does (Olson 2009).
     search: bool = True
     search_below_inliers: float = 0.8
-    search_min_gain: float = 0.1  # accept the search only if it raises the inlier fraction this much
+    # Accept the search only if it raises the inlier fraction this much: a fifth of the scan. A scan that
+    # sees a mapped place from a pose off by more than the window fits nowhere in it, and at 0.1 its best
+    # compromise got through: on ACES (re-entering the first loop ~1.4 m off) jumps of 12-21 deg that
+    # raised the fraction by 0.10-0.13 were wrong (seed 201 mapped on 12 deg off, 2.82 m ATE), while the
+    # right jumps of CSAIL's hard turns (15-21 deg) raised it by 0.29-0.50. Unseen seeds 301-303
+    # (mazebot slam --odom-noise default --loop-closure): ACES 0.171/0.122/0.553 -> 0.136/0.282/0.161 m,
+    # CSAIL, Intel and Freiburg 079 unchanged; the simulated mazes and kidnaps make no such searches.
+    search_min_gain: float = 0.2
     # Window: a slip of the MBot's wheels for one 0.2 s revolution at its 1 rad/s turn rate is at most
     # 0.2 rad; +-0.35 rad and +-0.2 m leave margin. Steps: one 5 cm cell and 0.02 rad (0.02 rad moves a
     # 2.5 m endpoint by one cell); the Gauss-Newton polish that follows takes it below the grid.
