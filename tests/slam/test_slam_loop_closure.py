@@ -222,3 +222,16 @@ def test_confirm_needs_two_submaps_and_no_contradiction():
     )
     back._confirm(22)
     assert back.stats.accepted == 0 and len(back._candidates) == 5  # all wait: one of the two groups is false
+
+
+def test_submaps_far_from_the_node_are_not_searched():
+    """``search_near_m``: a submap is searched only where one of its nodes came within it of the node. On
+    the ring's second lap every revisit passes within centimetres of the first lap's nodes; with 1 mm no
+    submap qualifies (counted as ``searches_far``), with the default the closures come as before."""
+    seq = ring_run(laps=1.4, speed_m_s=1.0)
+    lc_cfg = LoopClosureConfig(search_near_m=1e-3)
+    none = run(seq, SlamConfig(), np.random.default_rng(0), loop_closure=lc_cfg)
+    lc = none.loop_closure
+    assert lc is not None and lc["searches"] == 0 and lc["searches_far"] > 0 and lc["accepted"] == 0
+    near = run(seq, SlamConfig(), np.random.default_rng(0), loop_closure=LoopClosureConfig())
+    assert near.loop_closure is not None and near.loop_closure["accepted"] >= 10

@@ -174,6 +174,7 @@ class LoopClosureStats:
     submaps: int = 0
     searches: int = 0  # scan-to-submap matches run
     searches_spaced: int = 0  # ... and left out: the submap was searched from nearly here (search_spacing_m)
+    searches_far: int = 0  # ... and left out: none of the submap's nodes within search_near_m of the node
     found: int = 0  # matches above the score threshold
     accepted: int = 0  # ... unambiguous and confirmed by others: loop edges added
     rejected_ambiguous: int = 0  # above the threshold, but another pose of the window fit almost as well
@@ -213,6 +214,7 @@ class LoopClosureStats:
                 "submaps",
                 "searches",
                 "searches_spaced",
+                "searches_far",
                 "found",
                 "accepted",
                 "rejected_ambiguous",
@@ -499,13 +501,11 @@ class LoopClosure:
                 self.stats.searches_spaced += 1
                 continue
             # Rank by how near the node comes to the submap's own nodes: those submaps saw this place.
-            reach.append(
-                (
-                    float(np.hypot(sm.node_poses[:, 0] - center[0], sm.node_poses[:, 1] - center[1]).min()),
-                    si,
-                    center,
-                )
-            )
+            near = float(np.hypot(sm.node_poses[:, 0] - center[0], sm.node_poses[:, 1] - center[1]).min())
+            if near > cfg.search_near_m:
+                self.stats.searches_far += 1
+                continue
+            reach.append((near, si, center))
         reach.sort(key=lambda r: r[0])
         for _, si, center in reach[: cfg.max_searches_per_node]:
             sm = self.submaps[si]

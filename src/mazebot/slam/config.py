@@ -532,6 +532,11 @@ class LoopClosureConfig:
     # 35,000 searches for 905 nodes without a budget). Unbounded by default: a budget of 3 cut CSAIL's
     # searches from 6623 to 1130 but left ACES (seed 0) without a single match (found 0, ATE 0.26 m).
     max_searches_per_node: int = 1000
+    # ... and only those whose nodes came within this of the node's estimate: a scan matches the walls
+    # seen from near where it is taken. Freiburg 079, tuning seed 1, first 2500 scans: 69 % of the
+    # searches were farther than 5 m, and they made 6 % of the matches found (the found matches' distance:
+    # median 1.5 m, 95th percentile 5.3 m). A large value (1e9) searches every submap in reach.
+    search_near_m: float = 5.0
     # A submap is searched again only by a node at least this far (travel) or this far (heading) from the
     # last node that searched it: a scan a few decimetres on from the last one searched sees the same
     # walls, and its match against the same submap adds little (Cartographer samples each submap's
@@ -643,6 +648,7 @@ class LoopClosureConfig:
             "min_loop_travel_m",
             "search_spacing_m",
             "search_spacing_rad",
+            "search_near_m",
             "handback_radius_m",
             "runner_up_margin",
             "odom_sigma_per_m",
