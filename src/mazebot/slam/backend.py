@@ -527,8 +527,8 @@ class LoopClosure:
                 half_xy_m=cfg.window_xy_m,
                 half_rad=cfg.window_rad,
                 min_score=cfg.min_score,
-                # the verify window's search (_runner_up) covers this one's runner-up when it holds it
-                runner_up_margin=None if cfg.verify_xy_m >= 2 * cfg.window_xy_m else cfg.runner_up_margin,
+                # the verify window's search (_runner_up) answers for this one's runner-up when it holds it
+                runner_up_margin=None if cfg.verify_holds_window else cfg.runner_up_margin,
                 exclude_m=cfg.exclude_m,
                 max_range_m=cfg.match_max_range_m,
             )
@@ -605,9 +605,9 @@ class LoopClosure:
         window and within ``verify_xy_m`` of the match, above ``m.score − runner_up_margin`` (−inf: none).
 
         A scan that fits two places almost equally is one copy of a repeating structure (a corridor seen
-        from inside, a row of identical rooms). The verify window, centred on the match, holds the search
-        window when it is at least twice as wide (the match lies within ``window_xy_m`` of the window's
-        centre), and then one search of it answers for both (:func:`match_scan` leaves its own out).
+        from inside, a row of identical rooms). When the verify window holds the search window
+        (``LoopClosureConfig.verify_holds_window``) one search of it answers for both (:func:`match_scan`
+        left its own out).
         """
         cfg = self.cfg
         runner = m.runner_up

@@ -271,7 +271,8 @@ class RefineConfig:
     # raised the fraction by 0.10-0.13 were wrong (seed 201 mapped on 12 deg off, 2.82 m ATE), while the
     # right jumps of CSAIL's hard turns (15-21 deg) raised it by 0.29-0.50. Unseen seeds 301-303
     # (mazebot slam --odom-noise default --loop-closure): ACES 0.171/0.122/0.553 -> 0.136/0.282/0.161 m,
-    # CSAIL, Intel and Freiburg 079 unchanged; the simulated mazes and kidnaps make no such searches.
+    # CSAIL, Intel and Freiburg 079 unchanged; the simulated mazes make no such searches, and kidnaps
+    # (mazebot bench faults --faults kidnap_at_s --seeds 1-10) and the MBot logs are unchanged.
     search_min_gain: float = 0.2
     # Window: a slip of the MBot's wheels for one 0.2 s revolution at its 1 rad/s turn rate is at most
     # 0.2 rad; +-0.35 rad and +-0.2 m leave margin. Steps: one 5 cm cell and 0.02 rad (0.02 rad moves a
@@ -566,7 +567,8 @@ class LoopClosureConfig:
     # A match must also be the unambiguous best of a window of +-verify_xy_m around it: a structure that
     # repeats with a period longer than the search window (a corridor's doorways every 2 m) shows only one
     # of its copies to the search; the larger window holds two. At twice window_xy_m or more it holds the
-    # search window too, and one search answers for both (backend.LoopClosure._runner_up).
+    # search window too (verify_holds_window), and one search answers for both
+    # (backend.LoopClosure._runner_up).
     verify_xy_m: float = 3.0
     chain_agree_m: float = 0.15
     chain_agree_rad: float = 0.05
@@ -618,6 +620,12 @@ class LoopClosureConfig:
     handback_radius_m: float = 10.0
     handback_max_nodes: int = 150
     handback_margin: float = 0.05
+
+    @property
+    def verify_holds_window(self) -> bool:
+        """The verify window, centred on a match, holds the whole search window (the match lies within
+        ``window_xy_m`` of the search window's centre): at least twice as wide."""
+        return self.verify_xy_m >= 2 * self.window_xy_m
 
     def __post_init__(self) -> None:
         positive(

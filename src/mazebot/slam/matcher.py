@@ -277,6 +277,22 @@ def _discretize(mg: MatchGrid, center: FloatArray, points: FloatArray, half_cell
     return ix, iy, ths
 
 
+def _window(mg: MatchGrid, points: ArrayLike, center: ArrayLike, half_xy_m: float, half_rad: float,
+            max_range_m: float) -> tuple[int, NDArray[np.int64], NDArray[np.int64], FloatArray] | None:
+    """A search window of ±``half_xy_m`` and ±``half_rad`` round ``center`` (submap frame): its half width in
+    cells and :func:`_discretize`'s cells and headings for ``points`` (m, 2, robot frame); None without
+    points. The heading step is :func:`angle_step`'s."""
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    if pts.shape[0] == 0:
+        return None
+    c = np.asarray(center, dtype=np.float64).reshape(3)
+    res = mg.spec.meters_per_cell
+    half = max(0, round(half_xy_m / res))
+    step = angle_step(pts, res, max_range_m)
+    cx, cy, ths = _discretize(mg, c, pts, half, max(0, math.ceil(half_rad / step)), step)
+    return half, cx, cy, ths
+
+
 def match_scan(mg: MatchGrid, points: ArrayLike, center: ArrayLike, *, half_xy_m: float, half_rad: float,
                min_score: float, runner_up_margin: float | None, exclude_m: float, max_range_m: float = 30.0
                ) -> MatchResult | None:
@@ -288,15 +304,12 @@ def match_scan(mg: MatchGrid, points: ArrayLike, center: ArrayLike, *, half_xy_m
     −inf: the caller asks :func:`best_elsewhere` over a window that holds this one). Returns None when
     nothing scores above ``min_score``.
     """
-    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-    c = np.asarray(center, dtype=np.float64).reshape(3)
-    if pts.shape[0] == 0:
+    w = _window(mg, points, center, half_xy_m, half_rad, max_range_m)
+    if w is None:
         return None
+    half, cx, cy, ths = w
     res = mg.spec.meters_per_cell
-    half = max(0, round(half_xy_m / res))
-    step = angle_step(pts, res, max_range_m)
-    n_half = max(0, math.ceil(half_rad / step))
-    cx, cy, ths = _discretize(mg, c, pts, half, n_half, step)
+    c = np.asarray(center, dtype=np.float64).reshape(3)
     n = 2 * half + 1
     out = np.empty(4)
     scored = _branch_and_bound(mg.levels, cx, cy, n, n, float(min_score), 0, 0, -1, out)
@@ -323,15 +336,11 @@ def best_elsewhere(mg: MatchGrid, points: ArrayLike, pose: ArrayLike, *, half_xy
     One search answers whether a match at ``pose`` is unique in a larger window: with ``min_score`` its
     score less a margin, anything found is a second place the scan fits about as well.
     """
-    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-    p = np.asarray(pose, dtype=np.float64).reshape(3)
-    if pts.shape[0] == 0:
+    w = _window(mg, points, pose, half_xy_m, half_rad, max_range_m)
+    if w is None:
         return -math.inf
-    res = mg.spec.meters_per_cell
-    half = max(0, round(half_xy_m / res))
-    step = angle_step(pts, res, max_range_m)
-    cx, cy, _ = _discretize(mg, p, pts, half, max(0, math.ceil(half_rad / step)), step)
-    r_cells = round(exclude_m / res)
+    half, cx, cy, _ = w
+    r_cells = round(exclude_m / mg.spec.meters_per_cell)
     out = np.empty(4)
     _branch_and_bound(mg.levels, cx, cy, 2 * half + 1, 2 * half + 1, float(min_score), half, half,
                       r_cells * r_cells, out)
@@ -346,17 +355,20 @@ def _window_scores(level: NDArray[np.float32], points: FloatArray, x: float, y: 
     (x + off[i], y + off[j]) with heading a (its cos and sin); off-grid endpoints count 0."""
     h, w = level.shape
     m = points.shape[0]
+    wx = np.empty(m)
+    wy = np.empty(m)
     for a in range(cos_t.shape[0]):
         c = cos_t[a]
         s = sin_t[a]
+        for k in range(m):
+            wx[k] = x + c * points[k, 0] - s * points[k, 1]
+            wy[k] = y + s * points[k, 0] + c * points[k, 1]
         for i in range(off.shape[0]):
             for j in range(off.shape[0]):
                 total = 0.0
                 for k in range(m):
-                    wx = x + c * points[k, 0] - s * points[k, 1]
-                    wy = y + s * points[k, 0] + c * points[k, 1]
-                    ix = int(math.floor((wx + off[i] - origin_x) / res))  # noqa: RUF046 - numba
-                    iy = int(math.floor((wy + off[j] - origin_y) / res))  # noqa: RUF046 - numba
+                    ix = int(math.floor((wx[k] + off[i] - origin_x) / res))  # noqa: RUF046 - numba
+                    iy = int(math.floor((wy[k] + off[j] - origin_y) / res))  # noqa: RUF046 - numba
                     if 0 <= ix < w and 0 <= iy < h:
                         total += level[iy, ix]
                 out[a, i, j] = total / m
